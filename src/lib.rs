@@ -1,0 +1,7 @@
+//! fiber-ends: finds both ends of every paper fiber in a grayscale image.
+//!
+//! The [`detector`] is a pure library (an image in, fibers out). Everything
+//! else — the command line, overlays, ROS 2, rosbag replay and calibration —
+//! is an adapter around it.
+
+pub mod detector;
