@@ -4,14 +4,16 @@
 //! detection of paper fiber ends". No I/O, no clocks, no ROS: every function
 //! here is deterministic in its inputs.
 
+pub mod background;
 pub mod config;
 pub mod image;
 pub mod mask;
 pub mod pipeline;
+pub mod threshold;
 pub mod types;
 
 pub use config::{DetectorConfig, Method, Polarity};
 pub use image::GrayImage;
 pub use mask::Mask;
-pub use types::{BoundingBox, Detection, Fiber, FiberFlag};
 pub use pipeline::detect;
+pub use types::{BoundingBox, Detection, Fiber, FiberFlag};
