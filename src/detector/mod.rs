@@ -5,7 +5,9 @@
 //! here is deterministic in its inputs.
 
 pub mod background;
+pub mod components;
 pub mod config;
+pub mod fill_holes;
 pub mod image;
 pub mod mask;
 pub mod pipeline;
