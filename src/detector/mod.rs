@@ -8,10 +8,11 @@ pub mod config;
 pub mod image;
 pub mod mask;
 pub mod pipeline;
+pub mod thinning;
 pub mod types;
 
 pub use config::{DetectorConfig, Method, Polarity};
 pub use image::GrayImage;
 pub use mask::Mask;
-pub use types::{BoundingBox, Detection, Fiber, FiberFlag};
 pub use pipeline::detect;
+pub use types::{BoundingBox, Detection, Fiber, FiberFlag};
