@@ -5,8 +5,10 @@
 //! here is deterministic in its inputs.
 
 pub mod config;
+pub mod endpoints;
 pub mod image;
 pub mod mask;
+pub mod pca;
 pub mod pipeline;
 pub mod thinning;
 pub mod types;
