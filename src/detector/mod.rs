@@ -7,11 +7,14 @@
 pub mod background;
 pub mod components;
 pub mod config;
+pub mod endpoints;
 pub mod fill_holes;
 pub mod image;
 pub mod mask;
+pub mod pca;
 pub mod pipeline;
 pub mod segment;
+pub mod thinning;
 pub mod threshold;
 pub mod types;
 
