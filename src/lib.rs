@@ -6,3 +6,5 @@
 
 pub mod detector;
 pub mod interfaces;
+pub mod overlay;
+pub mod ros;
