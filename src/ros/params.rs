@@ -468,3 +468,21 @@ fiber_ends:
         assert!(params_from_yaml("n:\n  ros__parameters:\n    a: [1, x]\n", "/n").is_err());
     }
 }
+
+#[cfg(test)]
+mod shipped_config {
+    use super::*;
+
+    /// The shipped params file documents exactly the defaults: every parameter, each
+    /// with its default value, and nothing unknown.
+    #[test]
+    fn shipped_params_file_lists_every_parameter_with_its_default() {
+        let text = include_str!("../../launch-config/fiber_ends.params.yaml");
+        let from_file = params_from_yaml(text, "/fiber_ends").unwrap();
+        let mut defaults = NodeSettings::default().parameters();
+        let mut got = from_file.clone();
+        defaults.sort_by(|a, b| a.0.cmp(&b.0));
+        got.sort_by(|a, b| a.0.cmp(&b.0));
+        assert_eq!(got, defaults);
+    }
+}
