@@ -5,3 +5,6 @@
 //! is an adapter around it.
 
 pub mod detector;
+pub mod interfaces;
+pub mod overlay;
+pub mod ros;
