@@ -64,6 +64,8 @@ pub enum CalibrationError {
         "the {side} points are (nearly) collinear: {detail}; spread them over the whole field of view"
     )]
     CollinearPoints { side: PointSide, detail: String },
+    #[error("the points do not determine a unique {model}: {reason}")]
+    DegeneratePoints { model: Model, reason: String },
     #[error("{what} is not a finite number")]
     NonFinite { what: String },
     #[error(

@@ -12,6 +12,7 @@
 
 pub mod distortion;
 mod error;
+pub mod fit;
 pub mod frames;
 pub mod mapping;
 pub mod plane;
@@ -22,6 +23,7 @@ mod validate;
 
 pub use distortion::PlumbBob;
 pub use error::{CalibrationError, PointSide};
+pub use fit::{fit, Correspondence, FitOptions, FitReport, Handedness, RansacOptions};
 pub use frames::{FrameSpec, GripperFrame, Mount, RotationSpec};
 pub use mapping::{
     Calibration, CalibrationSpec, CameraSpec, FitRecord, MatrixData, Residual, Setup,

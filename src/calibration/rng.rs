@@ -16,7 +16,6 @@ impl SplitMix64 {
         z ^ (z >> 31)
     }
 
-    #[allow(dead_code)] // used by RANSAC
     /// Uniform in `0..n` (Lemire's multiply-shift; the bias is below 2⁻⁵⁰ for any n used here).
     pub(crate) fn below(&mut self, n: usize) -> usize {
         ((u128::from(self.next_u64()) * n as u128) >> 64) as usize

@@ -10,6 +10,7 @@ use std::fmt::Write as _;
 use nalgebra::Matrix3;
 
 use super::distortion::PlumbBob;
+use super::fit::Correspondence;
 use super::plane;
 use super::rng::SplitMix64;
 
@@ -61,7 +62,7 @@ pub fn grid_correspondences(
     grid: [usize; 2],
     noise_px: f64,
     seed: u64,
-) -> Vec<([f64; 2], [f64; 2])> {
+) -> Vec<Correspondence> {
     let mut rng = SplitMix64::new(seed);
     let (w, h) = (f64::from(image_size[0]), f64::from(image_size[1]));
     let mut out = Vec::with_capacity(grid[0] * grid[1]);
@@ -94,7 +95,7 @@ pub fn grid_correspondences(
 
 /// The CSV format `fiber-ends calibrate` reads: a header, then `px,py,tx,ty` per line
 /// (pixels with 4 decimals, meters with 10, i.e. 0.1 nm).
-pub fn write_csv(correspondences: &[([f64; 2], [f64; 2])]) -> String {
+pub fn write_csv(correspondences: &[Correspondence]) -> String {
     let mut text = String::from("px,py,tx,ty\n");
     for (px, table) in correspondences {
         let _ = writeln!(
