@@ -5,4 +5,5 @@
 //! is an adapter around it.
 
 pub mod calibration;
+pub mod cli;
 pub mod detector;

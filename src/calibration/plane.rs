@@ -49,7 +49,7 @@ pub fn from_rows(rows: &[[f64; 3]; 3]) -> Matrix3<f64> {
 }
 
 /// Applies a 3x3 projective map to a 2D point; `None` at (or numerically at) infinity.
-pub(crate) fn apply(matrix: &Matrix3<f64>, p: [f64; 2]) -> Option<[f64; 2]> {
+pub fn apply(matrix: &Matrix3<f64>, p: [f64; 2]) -> Option<[f64; 2]> {
     let q = matrix * Vector3::new(p[0], p[1], 1.0);
     let scale = q.x.abs().max(q.y.abs());
     if q.z == 0.0 || !(q.z.is_finite()) || scale / q.z.abs() > 1e15 {

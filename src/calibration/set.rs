@@ -181,6 +181,21 @@ impl CalibrationSet {
         &self.limits
     }
 
+    /// Replaces the limits, if every calibration already in the set passes the new ones.
+    pub fn set_limits(&mut self, limits: ValidationLimits) -> Result<(), CalibrationError> {
+        limits.check()?;
+        for (name, calibration) in &self.calibrations {
+            validate(calibration.spec(), &limits).map_err(|source| {
+                CalibrationError::InCalibration {
+                    name: name.clone(),
+                    source: Box::new(source),
+                }
+            })?;
+        }
+        self.limits = limits;
+        Ok(())
+    }
+
     /// Adds or replaces the calibration `name` after checking it against this set's limits
     /// (which may be stricter than those it was fitted with). Returns the one it replaced.
     pub fn insert(

@@ -1,0 +1,3 @@
+//! The `fiber-ends` subcommands, one module each; `src/main.rs` only dispatches.
+
+pub mod calibrate;
