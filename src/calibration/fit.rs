@@ -28,6 +28,10 @@ use super::validate::{summarise, validate, ValidationLimits};
 /// in meters.
 pub type Correspondence = ([f64; 2], [f64; 2]);
 
+/// More correspondences than this are refused (the duplicate check is quadratic, and no
+/// calibration target has that many points).
+pub const MAX_POINTS: usize = 10_000;
+
 /// Points closer than this in the image count as the same point.
 pub const DUPLICATE_PIXEL_TOLERANCE: f64 = 1e-6;
 /// Table points closer than this (meters) count as the same point.
@@ -241,13 +245,22 @@ fn scaled(matrix: &Matrix3<f64>) -> Matrix3<f64> {
     }
 }
 
-/// The refusals that depend only on the correspondences: finite values, duplicates, count,
-/// collinearity.
+/// The refusals that depend only on the correspondences: how many, finite values,
+/// duplicates, enough of them, collinearity.
 pub fn check_correspondences(
     correspondences: &[Correspondence],
     model: Model,
     handedness: Handedness,
 ) -> Result<(), CalibrationError> {
+    if correspondences.len() > MAX_POINTS {
+        return Err(CalibrationError::invalid(
+            "correspondences",
+            format!(
+                "at most {MAX_POINTS} are accepted, got {}",
+                correspondences.len()
+            ),
+        ));
+    }
     for (i, (px, table)) in correspondences.iter().enumerate() {
         if !(px[0].is_finite() && px[1].is_finite()) {
             return Err(CalibrationError::non_finite(format!(
@@ -926,6 +939,11 @@ mod tests {
         assert!(matches!(
             refusal(&[], Model::Affine, &defaults),
             CalibrationError::TooFewPoints { got: 0, .. }
+        ));
+        let too_many = vec![good[0]; MAX_POINTS + 1];
+        assert!(matches!(
+            refusal(&too_many, Model::Affine, &defaults),
+            CalibrationError::InvalidValue { .. }
         ));
 
         // Collinear points: one image row, on either side.

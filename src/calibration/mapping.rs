@@ -418,12 +418,12 @@ impl Calibration {
     ///
     /// ```
     /// use fiber_ends::calibration::CalibrationSet;
+    /// // 5 µm per pixel, image y down while table y is up, image centre at the table origin.
     /// let set = CalibrationSet::from_yaml_str(r#"
     /// active: zoom_1x
     /// calibrations:
     ///   zoom_1x:
     ///     model: similarity
-    ///     # 5 µm per pixel, image y down = table y up, image centre at the table origin.
     ///     pixel_to_table: [[5.0e-6, 0, -0.004], [0, -5.0e-6, 0.003], [0, 0, 1]]
     ///     frames:
     ///       gripper_1: { translation: [0.01, 0, 0] }

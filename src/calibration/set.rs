@@ -12,7 +12,7 @@
 
 use std::collections::BTreeMap;
 use std::fs::{self, File, OpenOptions};
-use std::io::{self, Write};
+use std::io::{self, Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -21,6 +21,10 @@ use serde::{Deserialize, Serialize};
 use super::error::CalibrationError;
 use super::mapping::{Calibration, CalibrationSpec};
 use super::validate::{validate, ValidationLimits};
+
+/// Calibration files larger than this are refused unread (a full fit record of the maximum
+/// number of points is about 2 MB).
+pub const MAX_FILE_BYTES: u64 = 16 * 1024 * 1024;
 
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -65,9 +69,25 @@ impl CalibrationSet {
     /// whole file: a node must not run on a file it only half understands.
     pub fn load(path: impl AsRef<Path>) -> Result<CalibrationSet, CalibrationError> {
         let path = path.as_ref();
-        let text = fs::read_to_string(path).map_err(|source| CalibrationError::Read {
+        let read_error = |source| CalibrationError::Read {
             path: path.to_path_buf(),
             source,
+        };
+        let file = File::open(path).map_err(read_error)?;
+        // Read one byte past the limit to tell "at the limit" from "too large".
+        let mut bytes = Vec::new();
+        file.take(MAX_FILE_BYTES + 1)
+            .read_to_end(&mut bytes)
+            .map_err(read_error)?;
+        if bytes.len() as u64 > MAX_FILE_BYTES {
+            return Err(CalibrationError::Parse {
+                path: path.to_path_buf(),
+                message: format!("larger than {MAX_FILE_BYTES} bytes; not a calibration file"),
+            });
+        }
+        let text = String::from_utf8(bytes).map_err(|_| CalibrationError::Parse {
+            path: path.to_path_buf(),
+            message: "not UTF-8 text".into(),
         })?;
         Self::parse(&text, path)
     }
@@ -461,6 +481,20 @@ calibrations:
             let err = CalibrationSet::from_yaml_str(text).unwrap_err().to_string();
             assert!(err.contains(expected), "{text:?}: {err}");
         }
+    }
+
+    #[test]
+    fn huge_and_binary_files_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let huge = dir.path().join("huge.yaml");
+        let file = File::create(&huge).unwrap();
+        file.set_len(MAX_FILE_BYTES + 1).unwrap();
+        let err = CalibrationSet::load(&huge).unwrap_err().to_string();
+        assert!(err.contains("larger than"), "{err}");
+        let binary = dir.path().join("binary.yaml");
+        fs::write(&binary, [0xff, 0xfe, 0x00, 0x81]).unwrap();
+        let err = CalibrationSet::load(&binary).unwrap_err().to_string();
+        assert!(err.contains("not UTF-8"), "{err}");
     }
 
     #[test]

@@ -311,6 +311,16 @@ fn check_fit_record(
         ensure_finite("fit.ransac_threshold_px", &[threshold])?;
     }
     let model: Model = calibration.model();
+    if record.points.len() > super::fit::MAX_POINTS {
+        return Err(CalibrationError::invalid(
+            "fit.points",
+            format!(
+                "at most {} are accepted, got {}",
+                super::fit::MAX_POINTS,
+                record.points.len()
+            ),
+        ));
+    }
     for (i, p) in record.points.iter().enumerate() {
         ensure_finite(&format!("fit.points[{i}]"), p)?;
     }
@@ -363,4 +373,154 @@ fn check_fit_record(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calibration::synthetic::{example_pixel_to_table, grid_correspondences};
+    use crate::calibration::{fit, CalibrationSet, FitOptions};
+
+    fn file(calibration_body: &str) -> String {
+        format!("calibrations:\n  a:\n{calibration_body}")
+    }
+
+    const AFFINE: &str =
+        "    model: affine\n    pixel_to_table: [[5.0e-6, 0, 0], [0, 5.0e-6, 0], [0, 0, 1]]\n";
+
+    fn refused(text: &str) -> CalibrationError {
+        match CalibrationSet::from_yaml_str(text) {
+            Ok(_) => panic!("accepted:\n{text}"),
+            Err(e) => e,
+        }
+    }
+
+    type Expectation = fn(&CalibrationError) -> bool;
+
+    #[test]
+    fn every_check_applies_at_load() {
+        let cases: Vec<(String, Expectation)> = vec![
+            (
+                file("    model: homography\n    pixel_to_table: [[5.0e-6, 0, 0], [0, 5.0e-6, 0], [0.001, 0, -0.8]]\n"),
+                |e| matches!(e, CalibrationError::HorizonInImage),
+            ),
+            (
+                file("    model: affine\n    pixel_to_table: [[5.0e-6, 0, 0], [0, 2.0e-7, 0], [0, 0, 1]]\n"),
+                |e| matches!(e, CalibrationError::NearSingular { .. }),
+            ),
+            (
+                file("    model: affine\n    pixel_to_table: [[5.0e-6, 0, 0], [1.0e-5, 2.0e-6, 0], [0, 0, 0]]\n"),
+                |e| matches!(e, CalibrationError::WrongModelForm { .. }),
+            ),
+            (
+                file("    model: affine\n    pixel_to_table: [[0, 0, 0], [0, 0, 0], [0, 0, 1]]\n"),
+                |e| matches!(e, CalibrationError::WrongModelForm { .. }),
+            ),
+            (
+                file("    model: similarity\n    pixel_to_table: [[5.0e-6, 1.0e-6, 0], [0, 5.0e-6, 0], [0, 0, 1]]\n"),
+                |e| matches!(e, CalibrationError::WrongModelForm { .. }),
+            ),
+            (
+                file("    model: affine\n    pixel_to_table: [[1.0e-4, 0, 0], [0, 1.0e-4, 0], [0, 0, 1]]\n"),
+                |e| matches!(e, CalibrationError::ScaleOutOfBounds { .. }),
+            ),
+            (
+                file(&format!("{AFFINE}    image_size: [0, 1200]\n")),
+                |e| matches!(e, CalibrationError::InvalidValue { .. }),
+            ),
+            (
+                file(&format!("{AFFINE}    table_height: .inf\n")),
+                |e| matches!(e, CalibrationError::NonFinite { .. }),
+            ),
+            (
+                file(&format!("{AFFINE}    frames:\n      xy_table: {{ translation: [0, 0, 0] }}\n")),
+                |e| matches!(e, CalibrationError::InvalidFrame { .. }),
+            ),
+            (
+                file(&format!(
+                    "{AFFINE}    frames:\n      g: {{ translation: [0, 0, 0], rotation: {{ quaternion: [0, 0, 0, 0.5] }} }}\n"
+                )),
+                |e| matches!(e, CalibrationError::InvalidFrame { .. }),
+            ),
+            (
+                file(&format!(
+                    "{AFFINE}    camera:\n      camera_matrix: {{ rows: 3, cols: 3, data: [1000, 0, 800, 0, 1000, 600, 0, 0, 1] }}\n      \
+                     distortion_model: plumb_bob\n      distortion_coefficients: {{ rows: 1, cols: 5, data: [-1.0, 0, 0, 0, 0] }}\n"
+                )),
+                |e| matches!(e, CalibrationError::Distortion { .. }),
+            ),
+            (
+                file(&format!(
+                    "{AFFINE}    camera:\n      camera_matrix: {{ rows: 3, cols: 3, data: [1000, 0, 800, 0, 1000, 600, 0, 0, 1] }}\n      \
+                     distortion_model: rational_polynomial\n      distortion_coefficients: {{ rows: 1, cols: 5, data: [0, 0, 0, 0, 0] }}\n"
+                )),
+                |e| matches!(e, CalibrationError::Distortion { .. }),
+            ),
+            (
+                file(&format!(
+                    "{AFFINE}    camera:\n      image_width: 640\n      camera_matrix: {{ rows: 3, cols: 3, data: [1000, 0, 800, 0, 1000, 600, 0, 0, 1] }}\n      \
+                     distortion_model: plumb_bob\n      distortion_coefficients: {{ rows: 1, cols: 5, data: [0, 0, 0, 0, 0] }}\n"
+                )),
+                |e| matches!(e, CalibrationError::InvalidValue { .. }),
+            ),
+        ];
+        for (text, expected) in cases {
+            let err = refused(&text);
+            assert!(expected(err.root()), "{text}\n=> {err}");
+        }
+    }
+
+    #[test]
+    fn a_recorded_fit_is_recomputed_at_load() {
+        let points = grid_correspondences(
+            &example_pixel_to_table(),
+            None,
+            [1600, 1200],
+            [5, 4],
+            0.3,
+            8,
+        );
+        let report = fit(&points, Model::Homography, &FitOptions::default()).unwrap();
+        let mut set = CalibrationSet::new(ValidationLimits::default()).unwrap();
+        set.insert("a", &report.calibration).unwrap();
+        let text = set.to_yaml_string().unwrap();
+        assert!(CalibrationSet::from_yaml_str(&text).is_ok());
+
+        // Claiming better residuals than the points give is caught.
+        let mut spec = report.calibration.spec().clone();
+        spec.fit.as_mut().unwrap().max_px /= 2.0;
+        assert!(matches!(
+            validate(&spec, &ValidationLimits::default()),
+            Err(CalibrationError::InvalidValue { .. })
+        ));
+
+        // A recorded point moved by 5 px pushes the residuals over the limit.
+        let mut spec = report.calibration.spec().clone();
+        spec.fit.as_mut().unwrap().points[3][0] += 5.0;
+        assert!(matches!(
+            validate(&spec, &ValidationLimits::default()),
+            Err(CalibrationError::ResidualTooLarge { .. })
+        ));
+
+        // Stricter limits at load refuse what a looser fit accepted.
+        let strict = ValidationLimits {
+            max_residual_px: Some(report.max_px / 2.0),
+            ..ValidationLimits::default()
+        };
+        assert!(matches!(
+            validate(report.calibration.spec(), &strict),
+            Err(CalibrationError::ResidualTooLarge { .. })
+        ));
+
+        let mut spec = report.calibration.spec().clone();
+        spec.fit.as_mut().unwrap().outliers = vec![1, 1];
+        assert!(validate(&spec, &ValidationLimits::default()).is_err());
+    }
+
+    #[test]
+    fn default_scale_bounds_follow_from_the_camera() {
+        assert!((DEFAULT_MIN_METERS_PER_PIXEL - 0.6286e-6).abs() < 1e-10);
+        assert!((DEFAULT_MAX_METERS_PER_PIXEL - 38.26e-6).abs() < 1e-8);
+        assert!(ValidationLimits::default().check().is_ok());
+    }
 }
