@@ -28,6 +28,23 @@ impl Model {
     }
 }
 
+impl std::str::FromStr for Model {
+    type Err = super::CalibrationError;
+
+    /// `homography`, `affine` or `similarity` (what the file and the services use).
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "homography" => Ok(Model::Homography),
+            "affine" => Ok(Model::Affine),
+            "similarity" => Ok(Model::Similarity),
+            other => Err(super::CalibrationError::invalid(
+                "model",
+                format!("`{other}` is not one of homography, affine, similarity"),
+            )),
+        }
+    }
+}
+
 impl std::fmt::Display for Model {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
@@ -150,6 +167,15 @@ mod tests {
         assert!(cx.abs() < 1e-12 && cy.abs() < 1e-12);
         assert!((mean - std::f64::consts::SQRT_2).abs() < 1e-12);
         assert!(normalising_transform(&[[1.0, 1.0], [1.0, 1.0]]).is_none());
+    }
+
+    #[test]
+    fn model_names_round_trip() {
+        for model in [Model::Homography, Model::Affine, Model::Similarity] {
+            assert_eq!(model.to_string().parse::<Model>().unwrap(), model);
+        }
+        assert!("Homography".parse::<Model>().is_err());
+        assert!("".parse::<Model>().is_err());
     }
 
     #[test]

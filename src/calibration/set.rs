@@ -67,6 +67,19 @@ impl CalibrationSet {
 
     /// Reads and validates a calibration file. Any entry that fails [`validate`] fails the
     /// whole file: a node must not run on a file it only half understands.
+    ///
+    /// ```
+    /// use fiber_ends::calibration::CalibrationSet;
+    /// let path = concat!(env!("CARGO_MANIFEST_DIR"), "/launch-config/calibration.example.yaml");
+    /// let set = CalibrationSet::load(path).unwrap();
+    /// let active = set.get(None).unwrap();
+    /// assert_eq!(active.table_frame(), "xy_table");
+    /// assert_eq!(active.frames(), ["xy_table", "gripper_1", "gripper_2"]);
+    /// let zoom = set.get(Some("zoom_3x")).unwrap();
+    /// let end = zoom.pixel_to_frame([900.0, 600.0], "xy_table", Some([0.06, 0.05, 0.0])).unwrap();
+    /// // 100 px right of the centre at 1.26 µm/px, with the table 10 mm further in +x.
+    /// assert!((end[0] - (1e-3 + 100.0 * 1.26e-6 - 0.01)).abs() < 1e-12);
+    /// ```
     pub fn load(path: impl AsRef<Path>) -> Result<CalibrationSet, CalibrationError> {
         let path = path.as_ref();
         let read_error = |source| CalibrationError::Read {
@@ -214,6 +227,23 @@ impl CalibrationSet {
         }
         self.limits = limits;
         Ok(())
+    }
+
+    /// A copy of this set with `calibration` stored as `name` (and made active when `activate`),
+    /// or why not; this set is unchanged either way, so a caller can swap it in only on
+    /// success.
+    pub fn updated(
+        &self,
+        name: &str,
+        calibration: &Calibration,
+        activate: bool,
+    ) -> Result<CalibrationSet, CalibrationError> {
+        let mut next = self.clone();
+        next.insert(name, calibration)?;
+        if activate {
+            next.set_active(name)?;
+        }
+        Ok(next)
     }
 
     /// Adds or replaces the calibration `name` after checking it against this set's limits
