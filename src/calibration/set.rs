@@ -33,6 +33,7 @@ struct FileSpec {
     active: Option<String>,
     #[serde(default)]
     limits: ValidationLimits,
+    #[serde(deserialize_with = "super::mapping::unique_keys")]
     calibrations: BTreeMap<String, CalibrationSpec>,
 }
 
@@ -497,6 +498,10 @@ calibrations:
             (
                 "active: b\ncalibrations:\n  a:\n    model: affine\n    pixel_to_table: [[5.0e-6, 0, 0], [0, 5.0e-6, 0], [0, 0, 1]]\n",
                 "unknown calibration `b`",
+            ),
+            (
+                "calibrations:\n  a:\n    model: affine\n    pixel_to_table: [[5.0e-6, 0, 0], [0, 5.0e-6, 0], [0, 0, 1]]\n  a:\n    model: affine\n    pixel_to_table: [[6.0e-6, 0, 0], [0, 6.0e-6, 0], [0, 0, 1]]\n",
+                "duplicate",
             ),
             (
                 "calibrations:\n  a:\n    model: affine\n    pixel_to_table: [[.nan, 0, 0], [0, 5.0e-6, 0], [0, 0, 1]]\n",

@@ -429,6 +429,12 @@ mod tests {
                 |e| matches!(e, CalibrationError::InvalidValue { .. }),
             ),
             (
+                file(&format!(
+                    "{AFFINE}    frames:\n      g: {{ translation: [0, 0, 0] }}\n      g: {{ translation: [1, 0, 0] }}\n"
+                )),
+                |e| matches!(e, CalibrationError::Parse { message, .. } if message.contains("duplicate entry `g`")),
+            ),
+            (
                 file(&format!("{AFFINE}    table_height: .inf\n")),
                 |e| matches!(e, CalibrationError::NonFinite { .. }),
             ),
