@@ -78,6 +78,35 @@ fn fits_the_testdata_and_merges_named_calibrations() {
     assert_eq!(set.active_name(), Some("zoom_1x"));
     assert_eq!(set.limits().max_residual_px, Some(3.0));
     assert!(CalibrationSet::load(backup_path(&out)).unwrap().names() == vec!["zoom_1x"]);
+
+    // Measured with the table elsewhere: stored as the reference, and compensated.
+    let third = calibrate(&[
+        path_str(&points),
+        "--model",
+        "homography",
+        "--name",
+        "moved",
+        "--table-position",
+        "-0.01,0.02,0.0",
+        "--table-height",
+        "0.0005",
+        "--out",
+        path_str(&out),
+    ]);
+    assert!(third.status.success(), "{}", text(&third.stderr));
+    let set = CalibrationSet::load(&out).unwrap();
+    let moved = set.get(Some("moved")).unwrap();
+    assert_eq!(moved.spec().reference_table_position, [-0.01, 0.02, 0.0]);
+    let at_reference = moved
+        .pixel_to_frame([800.0, 600.0], "xy_table", Some([-0.01, 0.02, 0.0]))
+        .unwrap();
+    let unmoved = set
+        .get(Some("zoom_1x"))
+        .unwrap()
+        .pixel_to_frame([800.0, 600.0], "xy_table", None)
+        .unwrap();
+    assert_eq!(at_reference[..2], unmoved[..2]);
+    assert_eq!(at_reference[2], 0.0005);
 }
 
 #[test]

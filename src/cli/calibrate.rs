@@ -4,7 +4,8 @@
 //! The new calibration takes its setup (table frame, table height, reference table position,
 //! image size, gripper frames, lens) from the entry of the same name when the file has one,
 //! else from the file's active calibration without its lens, else the defaults; `--camera-info`
-//! sets the lens from a ROS `camera_calibration` YAML. The file is rewritten by the program:
+//! sets the lens from a ROS `camera_calibration` YAML, and `--table-position`, `--table-height`
+//! and `--table-frame` override the rest. The file is rewritten by the program:
 //! comments in it are not kept (the previous version is kept as `<file>.bak`).
 
 use std::io::{self, Write};
@@ -71,6 +72,35 @@ pub struct CalibrateArgs {
     /// Camera intrinsics and plumb_bob distortion, as the ROS camera_calibration tool writes them.
     #[arg(long, value_name = "YAML")]
     pub camera_info: Option<PathBuf>,
+    /// The XY table's position reading (meters) while the points were measured; stored as the
+    /// calibration's reference table position (default: inherited, else 0,0,0).
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_triple, allow_hyphen_values = true)]
+    pub table_position: Option<[f64; 3]>,
+    /// z of the table surface in the table frame, meters (default: inherited, else 0).
+    #[arg(long, value_name = "Z", allow_hyphen_values = true)]
+    pub table_height: Option<f64>,
+    /// Name of the table frame (default: inherited, else xy_table).
+    #[arg(long, value_name = "NAME")]
+    pub table_frame: Option<String>,
+}
+
+fn parse_triple(text: &str) -> Result<[f64; 3], String> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|v| {
+            v.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("`{v}` is not a number"))
+        })
+        .collect::<Result<_, _>>()?;
+    match values.as_slice() {
+        [x, y, z] if values.iter().all(|v| v.is_finite()) => Ok([*x, *y, *z]),
+        [_, _, _] => Err("values must be finite".into()),
+        _ => Err(format!(
+            "expected X,Y,Z (three numbers), got {} values",
+            values.len()
+        )),
+    }
 }
 
 /// Why the command failed; nothing is written in any of these cases.
@@ -251,6 +281,15 @@ pub fn run_to(args: CalibrateArgs, out: &mut dyn Write) -> Result<(), CalibrateE
         },
         (Err(_), Err(_)) => Setup::default(),
     };
+    if let Some(position) = args.table_position {
+        setup.reference_table_position = position;
+    }
+    if let Some(height) = args.table_height {
+        setup.table_height = height;
+    }
+    if let Some(frame) = &args.table_frame {
+        setup.table_frame = frame.clone();
+    }
     if let Some(path) = &args.camera_info {
         let camera = read_camera_info(path)?;
         if let (Some(w), Some(h)) = (camera.image_width, camera.image_height) {
@@ -381,6 +420,14 @@ mod tests {
         assert_eq!(points[0], (4, ([10.0, 20.0], [1.5e-3, 2.5e-3])));
         assert_eq!(points[1], (5, ([30.0, 40.0], [-1e-3, 0.0])));
         assert!(parse_points_csv("", 1.0).unwrap().is_empty());
+    }
+
+    #[test]
+    fn table_positions_parse() {
+        assert_eq!(parse_triple("0.01, -0.02,0").unwrap(), [0.01, -0.02, 0.0]);
+        assert!(parse_triple("1,2").is_err());
+        assert!(parse_triple("1,2,x").is_err());
+        assert!(parse_triple("1,2,inf").is_err());
     }
 
     #[test]
