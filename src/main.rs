@@ -17,6 +17,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Find the fibers and their ends in image files.
+    Detect(fiber_ends::cli::detect::DetectArgs),
     /// Fit a pixel-to-table calibration to point correspondences and store it in a calibration file.
     Calibrate(fiber_ends::cli::calibrate::CalibrateArgs),
     /// Run the ROS 2 node: camera images in, fiber endpoints out.
@@ -31,6 +33,7 @@ enum Command {
 
 fn main() -> ExitCode {
     let result = match Cli::parse().command {
+        Command::Detect(args) => fiber_ends::cli::detect::run(args),
         Command::Calibrate(args) => {
             fiber_ends::cli::calibrate::run(args).map_err(|e| e.to_string())
         }

@@ -1,3 +1,5 @@
 //! The `fiber-ends` subcommands, one module each; `src/main.rs` only dispatches.
 
 pub mod calibrate;
+pub mod detect;
+pub mod settings;
