@@ -5,3 +5,4 @@
 //! is an adapter around it.
 
 pub mod detector;
+pub mod synth;
