@@ -4,5 +4,6 @@
 //! else — the command line, overlays, ROS 2, rosbag replay and calibration —
 //! is an adapter around it.
 
+pub mod cli;
 pub mod detector;
 pub mod synth;
