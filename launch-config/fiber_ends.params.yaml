@@ -28,6 +28,9 @@
     debug_image_topic: /fiber_ends/debug_image
     # Publish the overlay (costs a few ms per frame).
     publish_debug_image: false
+    # Scale of the debug image, in (0, 1]. 0.5 keeps a 1600x1200 overlay at 1.4 MB:
+    # larger reliable samples from this node did not reach rclpy (Fast DDS) subscribers.
+    debug_image_scale: 0.5
     # PixelToStage service name (start-up only).
     pixel_to_stage_service: /fiber_ends/pixel_to_stage
     # Frame of the published ends when a calibration is active.

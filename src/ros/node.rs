@@ -478,8 +478,13 @@ fn describe(header: &Header) -> String {
     )
 }
 
-fn debug_image(detection: &Detection, gray: &GrayImage, header: &Header) -> Image {
-    let rgb = crate::overlay::draw(detection, gray);
+fn debug_image(detection: &Detection, gray: &GrayImage, header: &Header, scale: f64) -> Image {
+    let mut rgb = crate::overlay::draw(detection, gray);
+    if scale < 1.0 {
+        let w = ((rgb.width() as f64 * scale).round() as u32).max(1);
+        let h = ((rgb.height() as f64 * scale).round() as u32).max(1);
+        rgb = image::imageops::resize(&rgb, w, h, image::imageops::FilterType::Triangle);
+    }
     Image {
         header: header.clone(),
         height: rgb.height(),
@@ -562,7 +567,12 @@ fn detection_worker(
             log.error(&format!("cannot publish endpoints: {e:?}"));
         }
         if settings.publish_debug_image {
-            if let Err(e) = debug_pub.publish(debug_image(&detection, &gray, &header)) {
+            if let Err(e) = debug_pub.publish(debug_image(
+                &detection,
+                &gray,
+                &header,
+                settings.debug_image_scale,
+            )) {
                 log.warn(&format!("debug image not published: {e:?}"));
             }
         }

@@ -27,6 +27,10 @@ pub struct NodeSettings {
     pub endpoints_topic: String,
     pub debug_image_topic: String,
     pub publish_debug_image: bool,
+    /// Scale of the debug image, in (0, 1]. Below 1 by default: reliable samples
+    /// larger than about 4 MB from ros2-client did not reach Fast DDS (rclpy)
+    /// subscribers in our tests, and a full 1600x1200 rgb8 overlay is 5.8 MB.
+    pub debug_image_scale: f64,
     /// Frame of the published ends when a calibration is active.
     pub output_frame: String,
     /// Calibration file; empty = none (ends in `camera_pixels_scaled`).
@@ -49,6 +53,7 @@ impl Default for NodeSettings {
             endpoints_topic: "/fiber_ends/endpoints".into(),
             debug_image_topic: "/fiber_ends/debug_image".into(),
             publish_debug_image: false,
+            debug_image_scale: 0.5,
             output_frame: "xy_table".into(),
             calibration_file: String::new(),
             calibration_name: String::new(),
@@ -152,6 +157,10 @@ impl NodeSettings {
                 "publish_debug_image".into(),
                 ParameterValue::Boolean(self.publish_debug_image),
             ),
+            (
+                "debug_image_scale".into(),
+                ParameterValue::Double(self.debug_image_scale),
+            ),
             ("output_frame".into(), s(&self.output_frame)),
             ("calibration_file".into(), s(&self.calibration_file)),
             ("calibration_name".into(), s(&self.calibration_name)),
@@ -220,6 +229,14 @@ impl NodeSettings {
                 }
                 next.output_frame = f;
             }
+            "debug_image_scale" => match value {
+                ParameterValue::Double(d) if *d > 0.0 && *d <= 1.0 => next.debug_image_scale = *d,
+                other => {
+                    return Err(format!(
+                        "`debug_image_scale` must be a double in (0, 1], got {other:?}"
+                    ))
+                }
+            },
             "calibration_file" => next.calibration_file = want_string(value)?,
             "calibration_name" => next.calibration_name = want_string(value)?,
             "meters_per_pixel" => {

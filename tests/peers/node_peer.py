@@ -116,16 +116,38 @@ def spin_until(node, done, timeout):
 
 
 def roundtrip(node, args):
-    frame = load_frame(args.spec)
-    pub = node.create_publisher(Image, args.topic, image_qos(args.qos))
+    if args.compressed:
+        from sensor_msgs.msg import CompressedImage
+
+        frame = CompressedImage()
+        frame.format = args.compressed_format
+        with open(args.spec, "rb") as f:
+            frame.data = f.read()
+        frame.header.frame_id = "camera"
+        pub = node.create_publisher(CompressedImage, args.topic + "/compressed", image_qos(args.qos))
+    else:
+        frame = load_frame(args.spec)
+        pub = node.create_publisher(Image, args.topic, image_qos(args.qos))
     results = Collector(node)
+    debug_images = []
+    if args.debug_image:
+        node.create_subscription(Image, "/fiber_ends/debug_image", debug_images.append,
+                                 image_qos("reliable"))
     sent = set()
     deadline = time.monotonic() + args.timeout
     seq = 0
     next_send = 0.0
+    answered_at = None
     while time.monotonic() < deadline:
         now = time.monotonic()
-        if now >= next_send and seq < args.frames:
+        answered = any((m.header.stamp.sec, m.header.stamp.nanosec) in sent for m in results.messages)
+        if answered and answered_at is None:
+            answered_at = now
+        # Once a frame is answered, publish only one frame per 10 s: a big reliable
+        # debug image then gets the idle time it needs to be repaired and delivered.
+        paused = answered_at is not None and now - answered_at < 10.0
+        if now >= next_send and seq < args.frames and not paused:
+            answered_at = None
             frame.header.stamp.sec = args.stamp_sec + seq
             frame.header.stamp.nanosec = 123456789
             pub.publish(frame)
@@ -134,9 +156,21 @@ def roundtrip(node, args):
             seq += 1
             next_send = now + args.period
         rclpy.spin_once(node, timeout_sec=0.05)
+        debug_stamps = {(d.header.stamp.sec, d.header.stamp.nanosec): d for d in debug_images}
         for m in results.messages:
-            if (m.header.stamp.sec, m.header.stamp.nanosec) in sent:
+            stamp = (m.header.stamp.sec, m.header.stamp.nanosec)
+            if stamp not in sent:
+                continue
+            if not args.debug_image:
                 emit(event="result", **endpoints_json(m))
+                return 0
+            # With --debug-image, wait for a frame answered on both topics (a
+            # subscription matched late may miss the first debug image).
+            if stamp in debug_stamps:
+                d = debug_stamps[stamp]
+                emit(event="result", **endpoints_json(m))
+                emit(event="debug_image", width=d.width, height=d.height, encoding=d.encoding,
+                     step=d.step, size=len(d.data))
                 return 0
     emit(event="timeout", published=seq)
     return 1
@@ -263,6 +297,11 @@ def main():
     r.add_argument("--period", type=float, default=0.3)
     r.add_argument("--stamp-sec", type=int, default=1000)
     r.add_argument("--timeout", type=float, default=40.0)
+    r.add_argument("--compressed", action="store_true",
+                   help="SPEC is a png/jpeg file sent as CompressedImage on <topic>/compressed")
+    r.add_argument("--compressed-format", default="png")
+    r.add_argument("--debug-image", action="store_true",
+                   help="also wait for the debug image of the answered frame")
     s = sub.add_parser("listen")
     s.add_argument("--timeout", type=float, default=20.0)
     s = sub.add_parser("pixel_to_stage")
