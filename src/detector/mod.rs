@@ -4,14 +4,22 @@
 //! detection of paper fiber ends". No I/O, no clocks, no ROS: every function
 //! here is deterministic in its inputs.
 
+pub mod background;
+pub mod components;
 pub mod config;
+pub mod endpoints;
+pub mod fill_holes;
 pub mod image;
 pub mod mask;
+pub mod pca;
 pub mod pipeline;
+pub mod segment;
+pub mod thinning;
+pub mod threshold;
 pub mod types;
 
 pub use config::{DetectorConfig, Method, Polarity};
 pub use image::GrayImage;
 pub use mask::Mask;
-pub use types::{BoundingBox, Detection, Fiber, FiberFlag};
 pub use pipeline::detect;
+pub use types::{BoundingBox, Detection, Fiber, FiberFlag};
