@@ -293,8 +293,32 @@ fn mono8_frames_reliable_and_best_effort_give_the_detect_result_and_late_joiners
     );
 
     // A subscriber that starts now still gets the latest result (transient local).
+    // Frames still in flight when the peer left may have been answered after
+    // `answered`; the latest result is one of the frames it published.
+    //
+    // ros2-client's transient-local writer (depth 1) may also replay an older
+    // sample that a departed reliable reader never acknowledged (seen: the
+    // reliable peer's frame 1000 before the latest). The latest still arrives,
+    // and last; a planner must go by the stamp.
     let late = node.peer(&["listen"]);
-    assert_eq!(event(&late, "result")["stamp"][0], answered);
+    let last_published = 1999 + sent as i64;
+    let results: Vec<&Value> = late.iter().filter(|e| e["event"] == "result").collect();
+    let stamps: Vec<i64> = results
+        .iter()
+        .map(|e| e["stamp"][0].as_i64().unwrap())
+        .collect();
+    eprintln!("late joiner received frames {stamps:?}");
+    let latest = *results.last().unwrap();
+    let late_stamp = stamps[stamps.len() - 1];
+    assert!(
+        (answered..=last_published).contains(&late_stamp),
+        "late joiner's last message is frame {late_stamp}, expected one of {answered}..={last_published}"
+    );
+    assert!(
+        stamps.windows(2).all(|w| w[0] < w[1]),
+        "out of order: {stamps:?}"
+    );
+    assert_result_matches(latest, &png, late_stamp);
     node.assert_alive();
 }
 

@@ -179,7 +179,11 @@ def roundtrip(node, args):
 def listen(node, args):
     results = Collector(node)
     if spin_until(node, lambda: results.messages, args.timeout):
-        emit(event="result", **endpoints_json(results.messages[0]))
+        # Transient local depth 1 should deliver exactly one (the latest) message;
+        # collect a little longer to see whether more arrive.
+        spin_until(node, lambda: False, 2.0)
+        for m in results.messages:
+            emit(event="result", **endpoints_json(m))
         return 0
     emit(event="timeout")
     return 1
