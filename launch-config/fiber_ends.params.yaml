@@ -33,13 +33,19 @@
     debug_image_scale: 0.5
     # PixelToStage service name (start-up only).
     pixel_to_stage_service: /fiber_ends/pixel_to_stage
-    # Frame of the published ends when a calibration is active.
+    # Frame of the published ends when a calibration is active: its table frame or
+    # one of its gripper frames.
     output_frame: xy_table
-    # Calibration file; empty = none: ends are then pixels x meters_per_pixel in
-    # frame camera_pixels_scaled.
+    # Calibration file (see calibration.example.yaml); empty = none: ends are then
+    # pixels x meters_per_pixel in frame camera_pixels_scaled. A file that does not
+    # load is refused: at start-up the node then runs without calibration and logs
+    # an error; at run time the set is refused and the active calibration kept.
     calibration_file: ""
     # Named calibration within the file (e.g. a zoom setting); empty = the file's default.
     calibration_name: ""
+    # The XY table's current position [x, y, z] in meters (table frame); [] = the
+    # calibration's reference position. Published ends follow the table's moves.
+    table_position: []
     # Scale of the ends without a calibration, meters per pixel.
     meters_per_pixel: 1.0e-6
     # Larger images (width x height) are refused before anything is allocated.

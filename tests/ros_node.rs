@@ -594,3 +594,126 @@ fn bad_start_up_arguments_stop_the_node_with_a_clear_message() {
         assert!(stderr.contains(needle), "{args:?}: {stderr}");
     }
 }
+
+#[test]
+fn with_a_calibration_ends_and_pixel_to_stage_are_in_stage_frames_and_follow_the_table() {
+    use fiber_ends::calibration::CalibrationSet;
+    let example = support::repo_root().join("launch-config/calibration.example.yaml");
+    let set = CalibrationSet::load(&example).unwrap();
+    let cal = set.get(None).unwrap();
+    let reference = cal.spec().reference_table_position;
+    let arg = format!("calibration_file:={}", example.display());
+    let mut node = NodeRun::start(9, &["-p", &arg]);
+
+    let pixels = [[0.0, 0.0], [800.0, 600.0], [1599.0, 1199.0]];
+    let requests = node.dir().join("requests.json");
+    let request = |frame: &str| serde_json::json!({"pixels": pixels, "target_frame": frame});
+    std::fs::write(
+        &requests,
+        serde_json::json!([
+            request(""),
+            request("gripper_1"),
+            request("gripper_2"),
+            request("gripper_9")
+        ])
+        .to_string(),
+    )
+    .unwrap();
+    let check = |responses: &[&Value], table_position: Option<[f64; 3]>| {
+        for (response, frame) in responses.iter().zip(["xy_table", "gripper_1", "gripper_2"]) {
+            assert_eq!(response["success"], true, "{response}");
+            assert_eq!(response["frame_id"], frame);
+            for (got, px) in response["points"].as_array().unwrap().iter().zip(pixels) {
+                let want = cal.pixel_to_frame(px, frame, table_position).unwrap();
+                for axis in 0..3 {
+                    assert!(
+                        (got[axis].as_f64().unwrap() - want[axis]).abs() < 1e-12,
+                        "{frame} {px:?}: {got} vs {want:?}"
+                    );
+                }
+            }
+        }
+        assert_eq!(responses[3]["success"], false);
+        assert!(responses[3]["message"]
+            .as_str()
+            .unwrap()
+            .contains("gripper_9"));
+    };
+    let events = node.peer(&["pixel_to_stage", requests.to_str().unwrap()]);
+    let responses: Vec<&Value> = events.iter().filter(|e| e["event"] == "response").collect();
+    check(&responses, None);
+
+    // Published ends are the calibration's mapping of ends_px, in xy_table.
+    let png = test_image("dry_straight_1600x1200.png", false, node.dir());
+    let spec = raw_frame(&png, "mono8", node.dir());
+    let events = node.peer(&["roundtrip", spec.to_str().unwrap(), "--stamp-sec", "8000"]);
+    let result = event(&events, "result");
+    assert_eq!(result["frame_id"], "xy_table");
+    let fibers = result["fibers"].as_array().unwrap();
+    assert!(!fibers.is_empty());
+    for f in fibers {
+        for i in 0..f["end_count"].as_u64().unwrap() as usize {
+            let px = [
+                f["ends_px"][i][0].as_f64().unwrap(),
+                f["ends_px"][i][1].as_f64().unwrap(),
+            ];
+            let want = cal.pixel_to_frame(px, "xy_table", None).unwrap();
+            assert!(
+                (f["ends"][i][0].as_f64().unwrap() - want[0]).abs() < 1e-12,
+                "{f}"
+            );
+            assert!(
+                (f["ends"][i][1].as_f64().unwrap() - want[1]).abs() < 1e-12,
+                "{f}"
+            );
+        }
+    }
+
+    // The table moves 2 mm in +x and 1 mm in -y: table coordinates follow exactly.
+    let moved = [reference[0] + 0.002, reference[1] - 0.001, reference[2]];
+    let sets = serde_json::json!([["table_position", moved], ["calibration_name", "zoom_99x"]])
+        .to_string();
+    let events = node.peer(&["params", "fiber_ends", "--sets", &sets]);
+    let sets: Vec<&Value> = events.iter().filter(|e| e["event"] == "set").collect();
+    assert_eq!(sets[0]["successful"], true, "{:?}", sets[0]);
+    assert_eq!(
+        sets[1]["successful"], false,
+        "an unknown calibration must be refused"
+    );
+    assert!(sets[1]["reason"].as_str().unwrap().contains("zoom_99x"));
+    let events = node.peer(&["pixel_to_stage", requests.to_str().unwrap()]);
+    let moved_responses: Vec<&Value> = events.iter().filter(|e| e["event"] == "response").collect();
+    check(&moved_responses, Some(moved));
+    let (before, after) = (&responses[0]["points"][1], &moved_responses[0]["points"][1]);
+    assert!((before[0].as_f64().unwrap() - after[0].as_f64().unwrap() - 0.002).abs() < 1e-12);
+    assert!((before[1].as_f64().unwrap() - after[1].as_f64().unwrap() + 0.001).abs() < 1e-12);
+    node.assert_alive();
+}
+
+#[test]
+fn a_calibration_file_that_does_not_load_leaves_the_node_uncalibrated_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let broken = dir.path().join("broken.yaml");
+    std::fs::write(
+        &broken,
+        "calibrations: {zoom: {model: homography, pixel_to_table: [[0,0,0],[0,0,0],[0,0,0]]}}\n",
+    )
+    .unwrap();
+    let arg = format!("calibration_file:={}", broken.display());
+    let mut node = NodeRun::start(10, &["-p", &arg]);
+    let requests = node.dir().join("requests.json");
+    std::fs::write(&requests, r#"[{"pixels": [[10, 20]], "target_frame": ""}]"#).unwrap();
+    let events = node.peer(&["pixel_to_stage", requests.to_str().unwrap()]);
+    assert_eq!(
+        event(&events, "response")["frame_id"],
+        "camera_pixels_scaled"
+    );
+    let log = node.log();
+    assert!(
+        log.lines().any(|l| l.starts_with("[ERROR]")
+            && l.contains("CALIBRATION NOT LOADED")
+            && l.contains("broken.yaml")),
+        "{log}"
+    );
+    node.assert_alive();
+}

@@ -5,6 +5,7 @@
 //! (newest wins); [`node`] wires them to ros2-client.
 
 pub mod args;
+pub mod calibrated;
 pub mod frames;
 pub mod logging;
 pub mod node;

@@ -23,6 +23,7 @@ use crate::interfaces::{
 };
 
 use super::args::{self, ParamSource, RosArgs};
+use super::calibrated::{load_calibration, ActiveCalibration, CalibratedMapper};
 use super::frames::{Frame, IncomingImage, LatestFrame};
 use super::logging::{Level, Logger};
 use super::params::{params_from_yaml, NodeSettings, START_UP_ONLY};
@@ -51,10 +52,20 @@ pub fn run_detection(image: &GrayImage, config: &DetectorConfig) -> Result<Detec
     })
 }
 
-/// The pixel-to-stage mapping for the current settings. This is where a
-/// calibration plugs in; until then every mapping is pixel scaling.
-pub fn mapper_for(settings: &NodeSettings) -> Box<dyn PixelMapper> {
-    match ScaledPixels::new(settings.meters_per_pixel) {
+/// What the node works with: its parameters and the calibration they select.
+#[derive(Clone, Debug, Default)]
+pub struct NodeState {
+    pub settings: NodeSettings,
+    pub calibration: Option<ActiveCalibration>,
+}
+
+/// The pixel-to-stage mapping for the current state: the calibration when one is
+/// loaded, else pixel scaling in `camera_pixels_scaled`.
+pub fn mapper_for(state: &NodeState) -> Box<dyn PixelMapper> {
+    if let Some(active) = &state.calibration {
+        return Box::new(CalibratedMapper::new(active.clone(), &state.settings));
+    }
+    match ScaledPixels::new(state.settings.meters_per_pixel) {
         Ok(m) => Box::new(m),
         // with_param refuses such values; the default is the fallback of last resort.
         Err(_) => Box::new(
@@ -225,7 +236,22 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
     let context = Context::from_domain_participant(participant)
         .map_err(|e| format!("cannot create the ROS context: {e:?}"))?;
 
-    let shared: Shared<NodeSettings> = Arc::new(Mutex::new(settings.clone()));
+    let calibration = match load_calibration(&settings) {
+        Ok(c) => c,
+        Err(e) => {
+            boot_log.error(&format!(
+                "CALIBRATION NOT LOADED: {e}. Running WITHOUT calibration: ends are published \
+                 in `{}` (pixels x meters_per_pixel), not in stage coordinates",
+                ScaledPixels::FRAME
+            ));
+            None
+        }
+    };
+    let state = NodeState {
+        settings: settings.clone(),
+        calibration,
+    };
+    let shared: Shared<NodeState> = Arc::new(Mutex::new(state.clone()));
     let validate = {
         let shared = shared.clone();
         move |name: &str, value: &ParameterValue| {
@@ -267,13 +293,16 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
         .spawn(move || block_on(spinner.spin()))
         .map_err(|e| e.to_string())?;
 
-    if !settings.calibration_file.is_empty() {
-        log.error(&format!(
-            "calibration_file `{}` ignored: this build has no calibration support; ends are \
-             published in `{}` (pixels x meters_per_pixel)",
-            settings.calibration_file,
+    match &state.calibration {
+        Some(active) => log.info(&format!(
+            "calibration `{}` from {}: ends in `{}`",
+            active.name, settings.calibration_file, settings.output_frame
+        )),
+        None => log.warn(&format!(
+            "no calibration: ends are pixels x {} m/px in frame `{}`",
+            settings.meters_per_pixel,
             ScaledPixels::FRAME
-        ));
+        )),
     }
 
     let slot = Arc::new(LatestFrame::new());
@@ -333,22 +362,35 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
     Ok(())
 }
 
-/// A run-time parameter set: start-up-only parameters may not change.
+/// A run-time parameter set: start-up-only parameters may not change, and a
+/// change of calibration file, name or output frame must load, or it is refused
+/// and the active calibration kept.
 fn check_runtime_set(
-    current: &NodeSettings,
+    current: &NodeState,
     name: &str,
     value: &ParameterValue,
-) -> Result<NodeSettings, String> {
-    let next = current.with_param(name, value)?;
-    if START_UP_ONLY.contains(&name) && next != *current {
+) -> Result<NodeState, String> {
+    let settings = current.settings.with_param(name, value)?;
+    if settings == current.settings {
+        return Ok(current.clone());
+    }
+    if START_UP_ONLY.contains(&name) {
         return Err(format!(
             "`{name}` is read at start-up only; restart the node to change it"
         ));
     }
-    if name == "calibration_file" && !next.calibration_file.is_empty() && next != *current {
-        return Err("this build has no calibration support: calibration_file cannot be set".into());
-    }
-    Ok(next)
+    let calibration = if matches!(
+        name,
+        "calibration_file" | "calibration_name" | "output_frame"
+    ) {
+        load_calibration(&settings)?
+    } else {
+        current.calibration.clone()
+    };
+    Ok(NodeState {
+        settings,
+        calibration,
+    })
 }
 
 fn image_qos() -> QosProfile {
@@ -429,7 +471,7 @@ fn start_image_subscriptions(
 fn start_pixel_to_stage(
     node: &mut Node,
     topics: &Topics,
-    shared: &Shared<NodeSettings>,
+    shared: &Shared<NodeState>,
     log: &Arc<Logger>,
 ) -> Result<(), String> {
     let qos = QosProfile::publisher_default()
@@ -498,7 +540,7 @@ fn debug_image(detection: &Detection, gray: &GrayImage, header: &Header, scale: 
 
 fn detection_worker(
     slot: &LatestFrame,
-    shared: &Shared<NodeSettings>,
+    shared: &Shared<NodeState>,
     endpoints_pub: &Publisher<FiberEndpoints>,
     debug_pub: &Publisher<Image>,
     log: &Logger,
@@ -525,7 +567,8 @@ fn detection_worker(
             }
             continue;
         };
-        let settings = lock(shared).clone();
+        let state = lock(shared).clone();
+        let settings = &state.settings;
         let started = Instant::now();
         let limits = ConvertLimits {
             max_pixels: u64::try_from(settings.max_image_pixels).unwrap_or(0),
@@ -552,7 +595,7 @@ fn detection_worker(
                 continue;
             }
         };
-        let mapper = mapper_for(&settings);
+        let mapper = mapper_for(&state);
         let message = endpoints_message(
             &detection,
             &header,
@@ -630,7 +673,7 @@ mod tests {
 
     #[test]
     fn start_up_only_parameters_are_refused_at_run_time() {
-        let s = NodeSettings::default();
+        let s = NodeState::default();
         let e =
             check_runtime_set(&s, "image_topic", &ParameterValue::String("/x".into())).unwrap_err();
         assert!(e.contains("start-up"));
@@ -638,7 +681,7 @@ mod tests {
         assert!(check_runtime_set(
             &s,
             "image_topic",
-            &ParameterValue::String(s.image_topic.clone())
+            &ParameterValue::String(s.settings.image_topic.clone())
         )
         .is_ok());
         assert!(check_runtime_set(
@@ -650,5 +693,56 @@ mod tests {
         assert!(
             check_runtime_set(&s, "detector.median_window", &ParameterValue::Integer(5)).is_ok()
         );
+    }
+
+    #[test]
+    fn calibration_changes_load_or_are_refused_keeping_the_active_one() {
+        let example = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/launch-config/calibration.example.yaml"
+        );
+        let s = NodeState::default();
+        let with = check_runtime_set(
+            &s,
+            "calibration_file",
+            &ParameterValue::String(example.into()),
+        )
+        .unwrap();
+        assert_eq!(with.calibration.as_ref().unwrap().name, "zoom_1x");
+        assert_eq!(mapper_for(&with).output_frame(), "xy_table");
+        let e = check_runtime_set(
+            &with,
+            "calibration_name",
+            &ParameterValue::String("zoom_99x".into()),
+        )
+        .unwrap_err();
+        assert!(e.contains("zoom_99x"), "{e}");
+        let zoom3 = check_runtime_set(
+            &with,
+            "calibration_name",
+            &ParameterValue::String("zoom_3x".into()),
+        )
+        .unwrap();
+        assert_eq!(mapper_for(&zoom3).calibration_name(), "zoom_3x");
+        let to_gripper = check_runtime_set(
+            &with,
+            "output_frame",
+            &ParameterValue::String("gripper_1".into()),
+        )
+        .unwrap();
+        assert_eq!(mapper_for(&to_gripper).output_frame(), "gripper_1");
+        assert!(check_runtime_set(
+            &with,
+            "output_frame",
+            &ParameterValue::String("nowhere".into())
+        )
+        .is_err());
+        let none = check_runtime_set(
+            &with,
+            "calibration_file",
+            &ParameterValue::String(String::new()),
+        )
+        .unwrap();
+        assert_eq!(mapper_for(&none).output_frame(), ScaledPixels::FRAME);
     }
 }

@@ -37,6 +37,9 @@ pub struct NodeSettings {
     pub calibration_file: String,
     /// Calibration in the file to use; empty = the file's default.
     pub calibration_name: String,
+    /// The XY table's current position (x, y, z meters, table frame); empty: the
+    /// calibration's reference position.
+    pub table_position: Vec<f64>,
     /// Scale of `ends` without a calibration.
     pub meters_per_pixel: f64,
     /// Images with more pixels are refused before anything is allocated.
@@ -57,6 +60,7 @@ impl Default for NodeSettings {
             output_frame: "xy_table".into(),
             calibration_file: String::new(),
             calibration_name: String::new(),
+            table_position: Vec::new(),
             meters_per_pixel: 1.0e-6,
             max_image_pixels: crate::interfaces::image_convert::ConvertLimits::DEFAULT_MAX_PIXELS
                 as i64,
@@ -138,6 +142,11 @@ fn type_name(v: &ParameterValue) -> &'static str {
 }
 
 impl NodeSettings {
+    /// The table position as x, y, z; `None` when not given.
+    pub fn table_position_xyz(&self) -> Option<[f64; 3]> {
+        <[f64; 3]>::try_from(self.table_position.as_slice()).ok()
+    }
+
     /// Every parameter with its current value, for declaration.
     pub fn parameters(&self) -> Vec<(String, ParameterValue)> {
         let mut out = Vec::new();
@@ -164,6 +173,10 @@ impl NodeSettings {
             ("output_frame".into(), s(&self.output_frame)),
             ("calibration_file".into(), s(&self.calibration_file)),
             ("calibration_name".into(), s(&self.calibration_name)),
+            (
+                "table_position".into(),
+                ParameterValue::DoubleArray(self.table_position.clone()),
+            ),
             (
                 "meters_per_pixel".into(),
                 ParameterValue::Double(self.meters_per_pixel),
@@ -239,6 +252,24 @@ impl NodeSettings {
             },
             "calibration_file" => next.calibration_file = want_string(value)?,
             "calibration_name" => next.calibration_name = want_string(value)?,
+            "table_position" => {
+                let v: Vec<f64> = match value {
+                    ParameterValue::DoubleArray(v) => v.clone(),
+                    ParameterValue::IntegerArray(v) => v.iter().map(|&i| i as f64).collect(),
+                    other => {
+                        return Err(format!(
+                            "`table_position` must be a double array, got {}",
+                            type_name(other)
+                        ))
+                    }
+                };
+                if !(v.is_empty() || v.len() == 3) || v.iter().any(|x| !x.is_finite()) {
+                    return Err(format!(
+                        "`table_position` must be [] or three finite numbers [x, y, z], got {v:?}"
+                    ));
+                }
+                next.table_position = v;
+            }
             "meters_per_pixel" => {
                 let v = match value {
                     ParameterValue::Double(d) => *d,
@@ -496,10 +527,22 @@ mod shipped_config {
     fn shipped_params_file_lists_every_parameter_with_its_default() {
         let text = include_str!("../../launch-config/fiber_ends.params.yaml");
         let from_file = params_from_yaml(text, "/fiber_ends").unwrap();
-        let mut defaults = NodeSettings::default().parameters();
-        let mut got = from_file.clone();
-        defaults.sort_by(|a, b| a.0.cmp(&b.0));
-        got.sort_by(|a, b| a.0.cmp(&b.0));
-        assert_eq!(got, defaults);
+        let defaults = NodeSettings::default();
+        let mut applied = defaults.clone();
+        for (name, value) in &from_file {
+            applied = applied.with_param(name, value).unwrap();
+        }
+        assert_eq!(
+            applied, defaults,
+            "a documented value differs from the default"
+        );
+        let mut in_file: Vec<&str> = from_file.iter().map(|(n, _)| n.as_str()).collect();
+        let mut declared: Vec<String> = defaults.parameters().into_iter().map(|(n, _)| n).collect();
+        in_file.sort();
+        declared.sort();
+        assert_eq!(
+            in_file, declared,
+            "the file must document every parameter once"
+        );
     }
 }

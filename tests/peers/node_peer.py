@@ -211,6 +211,14 @@ def pixel_to_stage(node, args):
     return 0
 
 
+def plain(parameter_value):
+    """A ParameterValue message as a JSON-able Python value."""
+    from rclpy.parameter import parameter_value_to_python
+
+    value = parameter_value_to_python(parameter_value)
+    return value if isinstance(value, (bool, int, float, str, type(None))) else list(value)
+
+
 def params(node, args):
     from rclpy.parameter_client import AsyncParameterClient
 
@@ -229,15 +237,13 @@ def params(node, args):
     emit(event="list", names=sorted(listed.result.names))
     names = ["detector.min_major_axis_ratio", "meters_per_pixel", "detector.polarity"]
     got = call(client.get_parameters(names))
-    emit(event="get", values={n: Parameter.from_parameter_msg(
-        type("P", (), {"name": n, "value": v})()).value for n, v in zip(names, got.values)})
+    emit(event="get", values={n: plain(v) for n, v in zip(names, got.values)})
     for name, value in json.loads(args.sets):
         result = call(client.set_parameters([Parameter(name, value=value)]))
         r = result.results[0]
         emit(event="set", name=name, value=value, successful=r.successful, reason=r.reason)
     got = call(client.get_parameters([n for n, _ in json.loads(args.sets)]))
-    emit(event="after", values=[Parameter.from_parameter_msg(
-        type("P", (), {"name": "x", "value": v})()).value for v in got.values])
+    emit(event="after", values=[plain(v) for v in got.values])
     return 0
 
 
