@@ -5,6 +5,7 @@
 //! here is deterministic in its inputs.
 
 pub mod config;
+pub mod graph;
 pub mod image;
 pub mod mask;
 pub mod pipeline;
@@ -13,5 +14,5 @@ pub mod types;
 pub use config::{DetectorConfig, Method, Polarity};
 pub use image::GrayImage;
 pub use mask::Mask;
-pub use types::{BoundingBox, Detection, Fiber, FiberFlag};
 pub use pipeline::detect;
+pub use types::{BoundingBox, Detection, Fiber, FiberFlag};

@@ -1,0 +1,7 @@
+//! The skeleton-graph end detector: ends by the longest geodesic path of the pruned skeleton
+//! graph, tip extension, entanglement, grasp points and fiber measurements; beyond the paper
+//! (issue 6).
+
+pub mod distance;
+pub mod prune;
+pub mod skeleton_graph;

@@ -1,0 +1,208 @@
+//! Iterative spur pruning: end branches shorter than a multiple of the local fiber width are
+//! fibril tails and thinning artefacts, not fiber ends; beyond the paper (issue 6, "Ends": spur
+//! pruning).
+
+use super::distance::DistanceMap;
+use super::skeleton_graph::{NodeKind, SkeletonGraph};
+use crate::detector::Mask;
+
+/// The pruned skeleton and its graph.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Pruned {
+    pub skeleton: Mask,
+    pub graph: SkeletonGraph,
+    /// Number of spurs removed over all rounds.
+    pub removed_spurs: usize,
+}
+
+/// Local fiber width at a junction: the widest of its pixels (a crossing's centre is wider than
+/// either fiber, which makes the rule prune a little more there, never less).
+pub fn junction_width(graph: &SkeletonGraph, node: usize, distance: &DistanceMap) -> f64 {
+    graph.nodes[node]
+        .pixels
+        .iter()
+        .map(|p| distance.width_at(p[0], p[1]))
+        .fold(1.0, f64::max)
+}
+
+/// Removes, round after round until nothing changes, every branch that runs from an end point
+/// to a junction and is shorter than `spur_factor` times the fiber width at that junction.
+///
+/// All spurs of a round go at once (a blunt tip thins into a fork of two short prongs; both go,
+/// and the junction becomes the end that tip extension then carries to the edge). The junction's
+/// own pixels stay. When every branch left is a spur, pruning stops: the skeleton never loses its
+/// last branch. `distance` is the distance map of the component the skeleton belongs to, same size.
+///
+/// ```
+/// use fiber_ends::detector::Mask;
+/// use fiber_ends::detector::graph::{distance::euclidean_distance, prune::prune_spurs};
+/// let fiber = Mask::from_ascii(&[
+///     "...............",
+///     ".#############.",
+///     ".#############.",
+///     ".#############.",
+///     "...............",
+/// ]);
+/// // A centreline with a one-pixel spur; the fiber is 3 px wide, so the limit is 4.5 px.
+/// let skeleton = Mask::from_ascii(&[
+///     "...............",
+///     "...............",
+///     ".#############.",
+///     ".......#.......",
+///     "...............",
+/// ]);
+/// let pruned = prune_spurs(&skeleton, &euclidean_distance(&fiber), 1.5);
+/// assert_eq!(pruned.removed_spurs, 1);
+/// assert_eq!(pruned.graph.branches.len(), 1);
+/// ```
+pub fn prune_spurs(skeleton: &Mask, distance: &DistanceMap, spur_factor: f64) -> Pruned {
+    let mut skeleton = skeleton.clone();
+    let mut removed_spurs = 0;
+    loop {
+        let graph = SkeletonGraph::build(&skeleton);
+        let spurs: Vec<usize> = (0..graph.branches.len())
+            .filter(|&b| is_spur(&graph, b, distance, spur_factor))
+            .collect();
+        if spurs.is_empty() || spurs.len() == graph.branches.len() {
+            return Pruned {
+                skeleton,
+                graph,
+                removed_spurs,
+            };
+        }
+        for &b in &spurs {
+            for &p in &graph.branches[b].path {
+                let keep = graph.nodes.iter().any(|n| {
+                    n.kind == NodeKind::Junction
+                        && n.pixels
+                            .binary_search_by_key(&(p[1], p[0]), |q| (q[1], q[0]))
+                            .is_ok()
+                });
+                if !keep {
+                    skeleton.set(p[0], p[1], false);
+                }
+            }
+        }
+        removed_spurs += spurs.len();
+    }
+}
+
+/// Whether branch `b` runs from an end point to a junction and is shorter than the rule allows.
+fn is_spur(graph: &SkeletonGraph, b: usize, distance: &DistanceMap, spur_factor: f64) -> bool {
+    let branch = &graph.branches[b];
+    let (s, e) = (&graph.nodes[branch.start], &graph.nodes[branch.end]);
+    let junction = match (s.kind, e.kind) {
+        (NodeKind::End, NodeKind::Junction) => branch.end,
+        (NodeKind::Junction, NodeKind::End) => branch.start,
+        _ => return false,
+    };
+    branch.length < spur_factor * junction_width(graph, junction, distance)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::detector::graph::distance::euclidean_distance;
+
+    /// A horizontal bar `width` pixels across along `x0..x1` at `y` centre, and its centreline.
+    fn bar(w: usize, h: usize, y: usize, half: usize, x0: usize, x1: usize) -> (Mask, Mask) {
+        let mut fiber = Mask::new(w, h);
+        let mut skeleton = Mask::new(w, h);
+        for x in x0..x1 {
+            for yy in y - half..=y + half {
+                fiber.set(x, yy, true);
+            }
+            skeleton.set(x, y, true);
+        }
+        (fiber, skeleton)
+    }
+
+    #[test]
+    fn short_spur_goes_long_branch_stays() {
+        // Fiber 7 px wide (d = 4 on the centreline, width 7), spur factor 1.5: limit 10.5 px.
+        let (mut fiber, mut skeleton) = bar(60, 40, 10, 3, 5, 55);
+        // A fibril tail of 8 px going down from x = 20, and a side fiber of 20 px from x = 40.
+        for y in 11..19 {
+            skeleton.set(20, y, true);
+            fiber.set(20, y, true);
+        }
+        for y in 11..31 {
+            skeleton.set(40, y, true);
+            for x in 38..=42 {
+                fiber.set(x, y, true);
+            }
+        }
+        let d = euclidean_distance(&fiber);
+        let pruned = prune_spurs(&skeleton, &d, 1.5);
+        assert_eq!(pruned.removed_spurs, 1);
+        assert!(!pruned.skeleton.get(20, 15) && pruned.skeleton.get(20, 10));
+        assert!(pruned.skeleton.get(40, 30));
+        assert_eq!(pruned.graph.branches.len(), 3);
+        // With a larger factor the side branch of 20 px (limit 1.5 * 7 = 10.5 before) goes too.
+        let pruned = prune_spurs(&skeleton, &d, 3.5);
+        assert_eq!(pruned.graph.branches.len(), 1);
+        assert_eq!(pruned.graph.end_count(), 2);
+    }
+
+    #[test]
+    fn pruning_iterates_through_nested_spurs() {
+        // A tail that forks: the two prongs go first, then the stem that became a spur.
+        let (fiber, mut skeleton) = bar(60, 40, 10, 4, 5, 55);
+        let mut fiber = fiber;
+        for y in 11..15 {
+            skeleton.set(30, y, true);
+        }
+        for k in 1..4 {
+            skeleton.set(30 - k, 14 + k, true);
+            skeleton.set(30 + k, 14 + k, true);
+        }
+        for y in 5..20 {
+            for x in 26..35 {
+                fiber.set(x, y, true);
+            }
+        }
+        let d = euclidean_distance(&fiber);
+        let pruned = prune_spurs(&skeleton, &d, 1.5);
+        assert_eq!(pruned.removed_spurs, 3);
+        assert_eq!(pruned.graph.branches.len(), 1);
+        let mut expected = Mask::new(60, 40);
+        for x in 5..55 {
+            expected.set(x, 10, true);
+        }
+        assert_eq!(pruned.skeleton, expected);
+    }
+
+    #[test]
+    fn never_prunes_the_last_branch() {
+        // A small plus whose four arms are all spurs of a wide blob: nothing goes.
+        let skeleton = Mask::from_ascii(&[
+            ".......", "...#...", "...#...", ".#####.", "...#...", "...#...", ".......",
+        ]);
+        let mut fiber = Mask::new(7, 7);
+        for y in 1..6 {
+            for x in 1..6 {
+                fiber.set(x, y, true);
+            }
+        }
+        let pruned = prune_spurs(&skeleton, &euclidean_distance(&fiber), 1.5);
+        assert_eq!(pruned.removed_spurs, 0);
+        assert_eq!(pruned.skeleton, skeleton);
+    }
+
+    #[test]
+    fn forked_blunt_tip_loses_both_prongs() {
+        // Thinning a square-ended bar gives a fork at the tip: both prongs are spurs.
+        let (fiber, mut skeleton) = bar(40, 21, 10, 4, 2, 38);
+        for x in 33..38 {
+            skeleton.set(x, 10, false);
+        }
+        for k in 1..5 {
+            skeleton.set(32 + k, 10 - k, true);
+            skeleton.set(32 + k, 10 + k, true);
+        }
+        let pruned = prune_spurs(&skeleton, &euclidean_distance(&fiber), 1.5);
+        assert_eq!(pruned.removed_spurs, 2);
+        assert_eq!(pruned.graph.branches.len(), 1);
+        assert_eq!(pruned.graph.branches[0].path.last(), Some(&[32, 10]));
+    }
+}
