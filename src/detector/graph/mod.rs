@@ -3,5 +3,6 @@
 //! (issue 6).
 
 pub mod distance;
+pub mod geodesic;
 pub mod prune;
 pub mod skeleton_graph;
