@@ -6,3 +6,4 @@ pub mod distance;
 pub mod geodesic;
 pub mod prune;
 pub mod skeleton_graph;
+pub mod tip;
