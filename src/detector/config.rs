@@ -22,6 +22,142 @@ pub enum Method {
     /// The paper's rule: extreme endpoint candidates along the first principal axis.
     #[default]
     Paper,
+    /// Beyond the paper (issue 6): the two ends of the longest geodesic path of the
+    /// spur-pruned skeleton graph, extended to the mask edge, with entanglement flags, grasp
+    /// points and measurements. Settings in [`GraphParams`].
+    Graph,
+}
+
+/// Settings of the skeleton-graph method. Lengths are in pixels; where a length must scale with
+/// the fiber, it is a multiple of the local fiber width measured by the distance transform.
+///
+/// ```
+/// use fiber_ends::detector::DetectorConfig;
+/// let cfg: DetectorConfig =
+///     serde_json::from_str(r#"{"method": "graph", "graph": {"grasp_offset_px": 35}}"#).unwrap();
+/// assert_eq!(cfg.graph.grasp_offset_px, 35.0);
+/// assert_eq!(cfg.graph.spur_factor, 1.5);
+/// ```
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GraphParams {
+    /// An end branch shorter than this many local fiber widths (at its junction) is a fibril
+    /// tail or thinning artefact and is pruned. Default `1.5`: a blunt tip's fork (about half a
+    /// width) and bumps of the edge up to a width high go, a crossing fiber's arm stays.
+    pub spur_factor: f64,
+    /// The end tangent for tip extension is fitted over this many widths of centreline
+    /// (at least 3 px). Default `1.5`.
+    pub tangent_fit_widths: f64,
+    /// A tip is extended by at most this many widths plus 2 px. Default `1.5`.
+    pub max_tip_extension_widths: f64,
+    /// A branch counts as a strand of a fiber for entanglement when it is at least this many
+    /// widths long (shorter ones are tails). Default `2.5`.
+    pub strand_min_widths: f64,
+    /// An end branch whose mean width is under this fraction of the component's median width is
+    /// a fibril, not a fiber. Default `0.6`.
+    pub fibril_width_ratio: f64,
+    /// A component whose area exceeds this multiple of (median width × (centreline length +
+    /// median width)) holds more than one fiber can cover. Default `2.0`.
+    pub max_area_ratio: f64,
+    /// Through a junction, two branches are the same fiber when the direction turns by at most
+    /// this many degrees. Default `35`.
+    pub crossing_max_turn_deg: f64,
+    /// Half-length of the chords compared to find kinks, px. Default `6`.
+    pub kink_window_px: f64,
+    /// A change of direction sharper than this between the chords before and after a point is
+    /// a kink, degrees. Default `45`.
+    pub kink_angle_deg: f64,
+    /// Spacing of the width profile along the centreline, px. Default `5`.
+    pub width_profile_step_px: f64,
+    /// Distance of each grasp point inward from its end along the centreline, px. Default `20`.
+    pub grasp_offset_px: f64,
+    /// Radius of the circle around a grasp point that must be free of other objects (the
+    /// gripper jaws), px. Default `12`.
+    pub clearance_radius_px: f64,
+    /// Fibers shorter than this (contour length) are not graspable, px. Default `60`.
+    pub min_graspable_length_px: f64,
+    /// An end within this distance of the image edge is a border end (the fiber is cut there),
+    /// px. Default `2`.
+    pub border_margin_px: f64,
+}
+
+impl Default for GraphParams {
+    fn default() -> Self {
+        GraphParams {
+            spur_factor: 1.5,
+            tangent_fit_widths: 1.5,
+            max_tip_extension_widths: 1.5,
+            strand_min_widths: 2.5,
+            fibril_width_ratio: 0.6,
+            max_area_ratio: 2.0,
+            crossing_max_turn_deg: 35.0,
+            kink_window_px: 6.0,
+            kink_angle_deg: 45.0,
+            width_profile_step_px: 5.0,
+            grasp_offset_px: 20.0,
+            clearance_radius_px: 12.0,
+            min_graspable_length_px: 60.0,
+            border_margin_px: 2.0,
+        }
+    }
+}
+
+impl GraphParams {
+    /// Checks ranges: every length and factor must be finite and non-negative, the steps and
+    /// windows positive, the angles within (0, 180].
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let non_negative = [
+            ("graph.spur_factor", self.spur_factor),
+            ("graph.tangent_fit_widths", self.tangent_fit_widths),
+            (
+                "graph.max_tip_extension_widths",
+                self.max_tip_extension_widths,
+            ),
+            ("graph.strand_min_widths", self.strand_min_widths),
+            ("graph.fibril_width_ratio", self.fibril_width_ratio),
+            ("graph.grasp_offset_px", self.grasp_offset_px),
+            ("graph.clearance_radius_px", self.clearance_radius_px),
+            (
+                "graph.min_graspable_length_px",
+                self.min_graspable_length_px,
+            ),
+            ("graph.border_margin_px", self.border_margin_px),
+        ];
+        for (field, value) in non_negative {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(ConfigError {
+                    field,
+                    reason: format!("must be a finite number >= 0, got {value}"),
+                });
+            }
+        }
+        let positive = [
+            ("graph.max_area_ratio", self.max_area_ratio),
+            ("graph.kink_window_px", self.kink_window_px),
+            ("graph.width_profile_step_px", self.width_profile_step_px),
+        ];
+        for (field, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(ConfigError {
+                    field,
+                    reason: format!("must be a finite number > 0, got {value}"),
+                });
+            }
+        }
+        let angles = [
+            ("graph.crossing_max_turn_deg", self.crossing_max_turn_deg),
+            ("graph.kink_angle_deg", self.kink_angle_deg),
+        ];
+        for (field, value) in angles {
+            if !(value > 0.0 && value <= 180.0) {
+                return Err(ConfigError {
+                    field,
+                    reason: format!("must be in (0, 180] degrees, got {value}"),
+                });
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Detector settings. Missing fields take the defaults documented on each.
@@ -49,6 +185,8 @@ pub struct DetectorConfig {
     pub min_object_pixels: usize,
     /// End selection method. Default `paper`.
     pub method: Method,
+    /// Settings of the `graph` method.
+    pub graph: GraphParams,
 }
 
 impl Default for DetectorConfig {
@@ -59,6 +197,7 @@ impl Default for DetectorConfig {
             min_major_axis_ratio: 0.3,
             min_object_pixels: 0,
             method: Method::Paper,
+            graph: GraphParams::default(),
         }
     }
 }
@@ -86,6 +225,6 @@ impl DetectorConfig {
                 reason: format!("must be at most 1001, got {}", self.median_window),
             });
         }
-        Ok(())
+        self.graph.validate()
     }
 }

@@ -11,8 +11,8 @@ pub mod mask;
 pub mod pipeline;
 pub mod types;
 
-pub use config::{DetectorConfig, Method, Polarity};
+pub use config::{DetectorConfig, GraphParams, Method, Polarity};
 pub use image::GrayImage;
 pub use mask::Mask;
+pub use types::{BoundingBox, Detection, Fiber, FiberFlag, FiberMeasurements, GraspPoint};
 pub use pipeline::detect;
-pub use types::{BoundingBox, Detection, Fiber, FiberFlag};

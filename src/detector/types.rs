@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Axis-aligned box in pixels: `x`, `y` of the top-left pixel, inclusive size.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct BoundingBox {
     pub x: usize,
     pub y: usize,
@@ -20,10 +20,50 @@ pub enum FiberFlag {
     /// The skeleton has fewer than two endpoints (a loop, or a single pixel);
     /// `endpoints_px` holds what there is.
     SingleEndpoint,
+    /// The component holds several fibers (crossing, touching or entangled): its ends must not
+    /// be grasped blindly. Graph method only.
+    Entangled,
+    /// This fiber was separated from a crossing by continuity of direction and width; its ends
+    /// are its own, but it lies across another fiber. Graph method only.
+    Crossing,
+    /// At least one of the two ends lies on the image border, so it is where the fiber is cut,
+    /// not a fiber end; `border_ends` says which. Graph method only.
+    BorderEnd,
+}
+
+/// A place to grip a fiber near one of its ends.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct GraspPoint {
+    /// On the centreline, a configured distance inward from the end, `[x, y]` pixels.
+    pub position_px: [f64; 2],
+    /// Unit direction of the fiber there, pointing towards the end.
+    pub direction: [f64; 2],
+    /// Clearance circle free of other objects and inside the image, fiber not entangled, this
+    /// end not cut by the border, fiber long enough.
+    pub graspable: bool,
+}
+
+/// What fiber researchers measure on a fiber, in pixels (converted to micrometers outside the
+/// detector when the scale is known).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FiberMeasurements {
+    /// Length along the centreline, end to end.
+    pub contour_length_px: f64,
+    /// Straight distance between the two ends.
+    pub end_to_end_px: f64,
+    /// Mean of the width profile.
+    pub mean_width_px: f64,
+    /// Width (twice the distance to the background, less the pixel the centre occupies) at
+    /// equal steps along the centreline.
+    pub width_profile_px: Vec<f64>,
+    /// Contour length / end-to-end distance − 1: 0 for a straight fiber.
+    pub curl_index: f64,
+    /// Number of sharp local changes of direction along the centreline.
+    pub kinks: usize,
 }
 
 /// One detected fiber (one kept connected component).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Fiber {
     /// Index in the output, 0-based, in order of the component's first pixel (raster order).
     pub id: u32,
@@ -42,6 +82,15 @@ pub struct Fiber {
     /// Skeleton pixels `[x, y]`, for overlays; not part of the JSON output.
     #[serde(skip)]
     pub skeleton_px: Vec<[usize; 2]>,
+    /// Which of `endpoints_px` lie on the image border (graph method).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub border_ends: Option<[bool; 2]>,
+    /// A grasp point near each of `endpoints_px`, same order (graph method).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grasp_points: Option<[GraspPoint; 2]>,
+    /// Length, width, curl and kinks (graph method).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measurements: Option<FiberMeasurements>,
 }
 
 /// The result of one detection.

@@ -4,6 +4,7 @@
 
 pub mod distance;
 pub mod geodesic;
+pub mod measure;
 pub mod prune;
 pub mod skeleton_graph;
 pub mod tip;
