@@ -1,10 +1,369 @@
-//! The skeleton-graph end detector: ends by the longest geodesic path of the pruned skeleton
-//! graph, tip extension, entanglement, grasp points and fiber measurements; beyond the paper
-//! (issue 6).
+//! The skeleton-graph end detector: ends by the longest geodesic path of the spur-pruned
+//! skeleton graph, tip extension, entanglement, grasp points and fiber measurements; beyond the
+//! paper (issue 6). [`analyse_component`] runs it on one connected component.
 
 pub mod distance;
+pub mod entangle;
 pub mod geodesic;
 pub mod measure;
 pub mod prune;
 pub mod skeleton_graph;
 pub mod tip;
+
+use crate::detector::{
+    BoundingBox, Fiber, FiberFlag, FiberMeasurements, GraphParams, GraspPoint, Mask,
+};
+use distance::DistanceMap;
+use geodesic::GeodesicPath;
+use skeleton_graph::SkeletonGraph;
+
+/// One fiber found by the graph method in a component (a component holding a resolved crossing
+/// gives several).
+#[derive(Clone, Debug, PartialEq)]
+pub struct GraphFiber {
+    /// The two ends, `[x, y]` image pixels, extended to the mask edge.
+    pub ends_px: [[f64; 2]; 2],
+    /// The centreline's end pixels before extension, image pixels.
+    pub skeleton_ends_px: [[usize; 2]; 2],
+    /// Centreline pixels from `ends_px[0]` to `ends_px[1]`, image pixels.
+    pub centreline_px: Vec<[usize; 2]>,
+    /// `Entangled`, `Crossing`, `SingleEndpoint`, `TouchesBorder`, `BorderEnd`, as they apply.
+    pub flags: Vec<FiberFlag>,
+    /// Which of `ends_px` lie on the image border (the fiber is cut there).
+    pub border_ends: [bool; 2],
+    /// Grasp point near each of `ends_px`, same order.
+    pub grasp_points: [GraspPoint; 2],
+    pub measurements: FiberMeasurements,
+    /// Skeleton end points of the component before pruning (image pixels), the candidates.
+    pub candidates_px: Vec<[usize; 2]>,
+}
+
+impl GraphFiber {
+    /// Writes this result into a fiber the paper pipeline described (pixel count, major axis,
+    /// box stay): ends, candidates, centreline, flags (merged), border ends, grasp points and
+    /// measurements.
+    pub fn apply_to(&self, fiber: &mut Fiber) {
+        fiber.endpoints_px = self.ends_px.to_vec();
+        fiber.candidates_px = self.candidates_px.clone();
+        fiber.skeleton_px = self.centreline_px.clone();
+        fiber.skeleton_length = self.centreline_px.len();
+        fiber.flags.retain(|f| *f != FiberFlag::SingleEndpoint);
+        fiber.flags.extend(self.flags.iter().copied());
+        fiber.flags.sort();
+        fiber.flags.dedup();
+        fiber.border_ends = Some(self.border_ends);
+        fiber.grasp_points = Some(self.grasp_points);
+        fiber.measurements = Some(self.measurements.clone());
+    }
+}
+
+/// Copies the part of `mask` inside `bbox` for which `keep(x, y)` holds (image coordinates);
+/// with a label image, `keep` selects one component.
+///
+/// ```
+/// use fiber_ends::detector::{BoundingBox, Mask};
+/// use fiber_ends::detector::graph::crop_where;
+/// let m = Mask::from_ascii(&["#..#", ".##.", "#..#"]);
+/// let bbox = BoundingBox { x: 1, y: 0, width: 3, height: 2 };
+/// let c = crop_where(&m, &bbox, |x, _| x < 3);
+/// assert_eq!(c, Mask::from_ascii(&["...", "##."]));
+/// ```
+pub fn crop_where(mask: &Mask, bbox: &BoundingBox, keep: impl Fn(usize, usize) -> bool) -> Mask {
+    let mut out = Mask::new(bbox.width, bbox.height);
+    for y in 0..bbox.height {
+        for x in 0..bbox.width {
+            let (ix, iy) = (bbox.x + x, bbox.y + y);
+            if ix < mask.width && iy < mask.height && mask.get(ix, iy) && keep(ix, iy) {
+                out.set(x, y, true);
+            }
+        }
+    }
+    out
+}
+
+/// `mask` with a one-pixel frame of background, so every distance and edge in the crop is the
+/// component's own and not an artefact of where the crop was cut.
+fn padded(mask: &Mask) -> Mask {
+    let mut out = Mask::new(mask.width + 2, mask.height + 2);
+    for y in 0..mask.height {
+        for x in 0..mask.width {
+            if mask.get(x, y) {
+                out.set(x + 1, y + 1, true);
+            }
+        }
+    }
+    out
+}
+
+/// A centreline to report: pixels of the padded crop, and whether each end stops at a junction
+/// (on another fiber) and so is not extended.
+struct Trace {
+    pixels: Vec<[usize; 2]>,
+    ends_at_junction: [bool; 2],
+    closed: bool,
+}
+
+/// Runs the graph method on one connected component.
+///
+/// `component` is the hole-filled component, cropped to its bounding box (or any box holding
+/// it); `skeleton` is the thinned image cropped to the same box (pixels outside the component
+/// are ignored); the crop's pixel `(0, 0)` is image pixel `origin`. `all_objects` is the whole
+/// image's object mask (every kept component), used for the grasp clearance and the image
+/// border. Returns one fiber, or one per fiber of a resolved crossing; none for an empty
+/// skeleton.
+///
+/// ```
+/// use fiber_ends::detector::{GraphParams, Mask};
+/// use fiber_ends::detector::graph::analyse_component;
+/// // A U-shaped fiber 3 px wide, and its one-pixel centreline.
+/// let fiber = Mask::from_ascii(&[
+///     "###.....###",
+///     "###.....###",
+///     "###.....###",
+///     "###.....###",
+///     "###########",
+///     "###########",
+///     "###########",
+/// ]);
+/// let skeleton = Mask::from_ascii(&[
+///     "...........",
+///     ".#.......#.",
+///     ".#.......#.",
+///     ".#.......#.",
+///     ".#.......#.",
+///     "..#######..",
+///     "...........",
+/// ]);
+/// let mut image = Mask::new(20, 20);
+/// for y in 0..7 { for x in 0..11 { image.set(x + 4, y + 5, fiber.get(x, y)); } }
+/// let fibers = analyse_component(&fiber, &skeleton, [4, 5], &image, &GraphParams::default());
+/// assert_eq!(fibers.len(), 1);
+/// // Both ends are the arm tips, extended to the top edge (y = 5 - 0.5), not the PCA extremes.
+/// let [a, b] = fibers[0].ends_px;
+/// assert!((a[1] - 4.5).abs() < 0.6 && (b[1] - 4.5).abs() < 0.6, "{a:?} {b:?}");
+/// assert!((a[0] - 5.0).abs() < 0.6 && (b[0] - 13.0).abs() < 0.6, "{a:?} {b:?}");
+/// ```
+pub fn analyse_component(
+    component: &Mask,
+    skeleton: &Mask,
+    origin: [usize; 2],
+    all_objects: &Mask,
+    params: &GraphParams,
+) -> Vec<GraphFiber> {
+    let comp = padded(component);
+    let mut skel = padded(skeleton);
+    for (s, &c) in skel.data.iter_mut().zip(&comp.data) {
+        *s &= c;
+    }
+    let offset = [origin[0] as f64 - 1.0, origin[1] as f64 - 1.0];
+    let to_image = |p: [usize; 2]| [p[0] + origin[0] - 1, p[1] + origin[1] - 1];
+
+    let candidates_px: Vec<[usize; 2]> = {
+        let raw = SkeletonGraph::build(&skel);
+        raw.nodes
+            .iter()
+            .filter(|n| n.kind == skeleton_graph::NodeKind::End)
+            .map(|n| to_image(n.pixels[0]))
+            .collect()
+    };
+    let distance = distance::euclidean_distance(&comp);
+    let pruned = prune::prune_spurs(&skel, &distance, params.spur_factor);
+    let graph = &pruned.graph;
+    if graph.nodes.is_empty() {
+        return Vec::new();
+    }
+    let verdict = entangle::assess(graph, &distance, component.count(), params);
+    let traces: Vec<Trace> = match &verdict.strands {
+        Some(strands) => strands
+            .iter()
+            .map(|st| {
+                let path = geodesic::from_branches(
+                    graph,
+                    st.start_node,
+                    st.end_node,
+                    st.walk.clone(),
+                    false,
+                );
+                Trace {
+                    pixels: path.pixels,
+                    ends_at_junction: st.ends_at_junction,
+                    closed: false,
+                }
+            })
+            .collect(),
+        None => match geodesic::longest_geodesic(graph) {
+            Some(GeodesicPath { pixels, closed, .. }) => vec![Trace {
+                pixels,
+                ends_at_junction: [false, false],
+                closed,
+            }],
+            None => return Vec::new(),
+        },
+    };
+
+    let touches_border = component_touches_border(component, origin, all_objects);
+    let own = |x: usize, y: usize| {
+        x >= origin[0]
+            && y >= origin[1]
+            && x - origin[0] < component.width
+            && y - origin[1] < component.height
+            && component.get(x - origin[0], y - origin[1])
+    };
+    let single_endpoint = graph.end_count() < 2;
+    traces
+        .into_iter()
+        .map(|trace| {
+            let fiber = describe(&trace, &comp, &distance, offset, all_objects, &own, params);
+            let mut flags = Vec::new();
+            if verdict.entangled() {
+                flags.push(FiberFlag::Entangled);
+            }
+            if verdict.strands.is_some() {
+                flags.push(FiberFlag::Crossing);
+            }
+            if single_endpoint && verdict.strands.is_none() {
+                flags.push(FiberFlag::SingleEndpoint);
+            }
+            if touches_border {
+                flags.push(FiberFlag::TouchesBorder);
+            }
+            let mut fiber = fiber;
+            if fiber.border_ends.contains(&true) {
+                flags.push(FiberFlag::BorderEnd);
+            }
+            flags.sort();
+            let entangled = verdict.entangled();
+            for (k, g) in fiber.grasp_points.iter_mut().enumerate() {
+                if entangled || fiber.border_ends[k] {
+                    g.graspable = false;
+                }
+            }
+            fiber.flags = flags;
+            fiber.candidates_px = candidates_px.clone();
+            fiber.skeleton_ends_px = [
+                to_image(trace.pixels[0]),
+                to_image(*trace.pixels.last().unwrap_or(&trace.pixels[0])),
+            ];
+            fiber
+        })
+        .collect()
+}
+
+fn component_touches_border(component: &Mask, origin: [usize; 2], image: &Mask) -> bool {
+    (0..component.height).any(|y| {
+        (0..component.width).any(|x| {
+            component.get(x, y)
+                && (origin[0] + x == 0
+                    || origin[1] + y == 0
+                    || origin[0] + x + 1 == image.width
+                    || origin[1] + y + 1 == image.height)
+        })
+    })
+}
+
+/// Ends, measurements and grasp points of one centreline (flags are the caller's).
+fn describe(
+    trace: &Trace,
+    comp: &Mask,
+    distance: &DistanceMap,
+    offset: [f64; 2],
+    all_objects: &Mask,
+    own: &impl Fn(usize, usize) -> bool,
+    params: &GraphParams,
+) -> GraphFiber {
+    let pixels = &trace.pixels;
+    let widths: Vec<f64> = pixels
+        .iter()
+        .map(|p| distance.width_at(p[0], p[1]))
+        .collect();
+    let mut sorted = widths.clone();
+    sorted.sort_by(f64::total_cmp);
+    let width = sorted.get(sorted.len() / 2).copied().unwrap_or(1.0);
+    let fit = (params.tangent_fit_widths * width).max(3.0);
+    let reach = params.max_tip_extension_widths * width + 2.0;
+    let as_f64 = |p: [usize; 2]| [p[0] as f64, p[1] as f64];
+    let extend = |from_start: bool| -> [f64; 2] {
+        let k = if from_start { 0 } else { 1 };
+        let end = if from_start {
+            pixels[0]
+        } else {
+            *pixels.last().unwrap_or(&pixels[0])
+        };
+        if trace.closed || trace.ends_at_junction[k] {
+            return as_f64(end);
+        }
+        let inward: Vec<[usize; 2]> = if from_start {
+            pixels.clone()
+        } else {
+            pixels.iter().rev().copied().collect()
+        };
+        tip::extend_tip(comp, &inward, fit, reach).tip
+    };
+    let (tip0, tip1) = (extend(true), extend(false));
+
+    // Polyline in image coordinates: tip, centreline pixels, tip.
+    let shift = |p: [f64; 2]| [p[0] + offset[0], p[1] + offset[1]];
+    let mut polyline: Vec<[f64; 2]> = Vec::with_capacity(pixels.len() + 2);
+    let mut width_at: Vec<(usize, f64)> = Vec::with_capacity(pixels.len());
+    let first = as_f64(pixels[0]);
+    if tip0 != first {
+        polyline.push(shift(tip0));
+    }
+    for (p, &w) in pixels.iter().zip(&widths) {
+        width_at.push((polyline.len(), w));
+        polyline.push(shift(as_f64(*p)));
+    }
+    let last = as_f64(*pixels.last().unwrap_or(&pixels[0]));
+    if tip1 != last {
+        polyline.push(shift(tip1));
+    }
+    let ends_px = [shift(tip0), shift(tip1)];
+
+    let (w, h) = (all_objects.width as f64, all_objects.height as f64);
+    let at_border = |p: [f64; 2]| {
+        let m = params.border_margin_px;
+        p[0] + 0.5 <= m || p[1] + 0.5 <= m || w - 0.5 - p[0] <= m || h - 0.5 - p[1] <= m
+    };
+    let border_ends = if trace.closed {
+        [false, false]
+    } else {
+        [at_border(ends_px[0]), at_border(ends_px[1])]
+    };
+
+    let measurements = measure::measure(
+        &polyline,
+        &width_at,
+        params.kink_window_px,
+        params.kink_angle_deg,
+        params.width_profile_step_px,
+    );
+    let rules = measure::GraspRules {
+        offset: params.grasp_offset_px,
+        clearance_radius: params.clearance_radius_px,
+        min_length: params.min_graspable_length_px,
+    };
+    let reversed: Vec<[f64; 2]> = polyline.iter().rev().copied().collect();
+    let grasp_points = [
+        measure::grasp_point(&polyline, all_objects, own, rules, !trace.closed),
+        measure::grasp_point(&reversed, all_objects, own, rules, !trace.closed),
+    ];
+    let to_image = |p: [usize; 2]| {
+        [
+            (p[0] as f64 + offset[0]) as usize,
+            (p[1] as f64 + offset[1]) as usize,
+        ]
+    };
+    GraphFiber {
+        ends_px,
+        skeleton_ends_px: [[0, 0], [0, 0]],
+        centreline_px: pixels.iter().map(|&p| to_image(p)).collect(),
+        flags: Vec::new(),
+        border_ends,
+        grasp_points,
+        measurements,
+        candidates_px: Vec::new(),
+    }
+}
+
+#[cfg(test)]
+mod tests;

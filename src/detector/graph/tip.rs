@@ -28,9 +28,17 @@ pub fn bilinear(mask: &Mask, x: f64, y: f64) -> f64 {
     (1.0 - fy) * ((1.0 - fx) * v(0, 0) + fx * v(1, 0)) + fy * ((1.0 - fx) * v(0, 1) + fx * v(1, 1))
 }
 
-/// Unit direction of the centreline at its first pixel, pointing outwards: the principal axis of
-/// the pixels within `fit_length` (arc length) of `centreline[0]`, oriented away from their mean.
-/// `None` when there are fewer than two pixels to fit.
+/// Unit direction of the centreline at its first pixel, pointing outwards, from the pixels
+/// within `fit_length` (arc length) of `centreline[0]`: in the frame of their principal axis, a
+/// least-squares parabola, whose slope at the end point is the tangent there. A straight-line
+/// fit would give the direction of the chord, half the fitted stretch back, which on a curled
+/// end points the extension off the fiber by half the stretch's turn. The parabola is only
+/// trusted where the stretch measurably bends: five pixels or more, a mean squared deviation
+/// from the straight axis above 0.1 px² (a straight line rounded to pixels stays under about
+/// 0.07; a 10 px stretch of a circle of radius 20 reaches 0.1), and a slope under 45° in the
+/// axis frame. Otherwise the principal axis is the tangent: on a straight stretch the
+/// parabola's end slope would follow the staircase (a few degrees off on average, against under
+/// one for the axis). `None` when there are fewer than two pixels to fit.
 pub fn end_tangent(centreline: &[[usize; 2]], fit_length: f64) -> Option<[f64; 2]> {
     let mut points: Vec<[f64; 2]> = vec![to_f64(*centreline.first()?)];
     let mut arc = 0.0;
@@ -58,12 +66,71 @@ pub fn end_tangent(centreline: &[[usize; 2]], fit_length: f64) -> Option<[f64; 2
     }
     // Principal axis of the 2x2 scatter matrix.
     let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
-    let mut direction = [angle.cos(), angle.sin()];
+    let mut axis = [angle.cos(), angle.sin()];
     let outward = [points[0][0] - mean[0], points[0][1] - mean[1]];
-    if direction[0] * outward[0] + direction[1] * outward[1] < 0.0 {
-        direction = [-direction[0], -direction[1]];
+    if axis[0] * outward[0] + axis[1] * outward[1] < 0.0 {
+        axis = [-axis[0], -axis[1]];
     }
-    Some(direction)
+    let normal = [-axis[1], axis[0]];
+    let frame: Vec<(f64, f64)> = points
+        .iter()
+        .map(|p| {
+            let (dx, dy) = (p[0] - mean[0], p[1] - mean[1]);
+            (dx * axis[0] + dy * axis[1], dx * normal[0] + dy * normal[1])
+        })
+        .collect();
+    let straight_residual = frame.iter().map(|&(_, v)| v * v).sum::<f64>() / n;
+    let slope = if frame.len() >= 5 && straight_residual > 0.1 {
+        parabola_fit(&frame).map(|(_, b, c)| b + 2.0 * c * frame[0].0)
+    } else {
+        None
+    };
+    match slope {
+        Some(m) if m.abs() <= 1.0 => {
+            let norm = (1.0 + m * m).sqrt();
+            Some([
+                (axis[0] + m * normal[0]) / norm,
+                (axis[1] + m * normal[1]) / norm,
+            ])
+        }
+        _ => Some(axis),
+    }
+}
+
+/// Coefficients `(a, b, c)` of the least-squares parabola `v = a + b u + c u^2` through
+/// `(u, v)`; `None` when the normal equations are singular.
+fn parabola_fit(points: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
+    // Normal equations in the moments of u.
+    let mut s = [0.0f64; 5];
+    let mut t = [0.0f64; 3];
+    for &(u, v) in points {
+        let mut p = 1.0;
+        for (k, sk) in s.iter_mut().enumerate() {
+            *sk += p;
+            if k < 3 {
+                t[k] += p * v;
+            }
+            p *= u;
+        }
+    }
+    let m = [[s[0], s[1], s[2]], [s[1], s[2], s[3]], [s[2], s[3], s[4]]];
+    let det = |m: [[f64; 3]; 3]| {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    };
+    let d = det(m);
+    if d.abs() < 1e-9 * s[4].max(1.0) {
+        return None;
+    }
+    let with = |col: usize| {
+        let mut r = m;
+        for row in 0..3 {
+            r[row][col] = t[row];
+        }
+        det(r) / d
+    };
+    Some((with(0), with(1), with(2)))
 }
 
 /// Marching step along the tangent, pixels; the crossing is then refined by bisection.
@@ -179,6 +246,24 @@ mod tests {
         let s = std::f64::consts::FRAC_1_SQRT_2;
         assert!((d[0] - s).abs() < 1e-9 && (d[1] - s).abs() < 1e-9, "{d:?}");
         assert!(end_tangent(&line[..1], 8.0).is_none());
+    }
+
+    #[test]
+    fn tangent_of_a_circular_end_is_the_circle_tangent() {
+        // The last 12 px of a circle of radius 20 ending at angle 0 while running
+        // anticlockwise in image terms: tangent there is (0, 1).
+        let pts: Vec<[usize; 2]> = (0..=12)
+            .map(|k| {
+                let t = -(k as f64) / 20.0;
+                [
+                    (100.0 + 20.0 * t.cos()).round() as usize,
+                    (100.0 + 20.0 * t.sin()).round() as usize,
+                ]
+            })
+            .collect();
+        let d = end_tangent(&pts, 12.0).unwrap();
+        let error = d[1].clamp(-1.0, 1.0).acos().to_degrees();
+        assert!(error < 8.0, "{d:?}: {error} degrees off");
     }
 
     #[test]
