@@ -1,0 +1,79 @@
+//! The whole graph method on one image: the paper's segmentation and thinning, then the
+//! skeleton-graph analysis of every kept component; beyond the paper (issue 6, "Ends" and the
+//! sections after it). Selected by `method: graph`.
+
+use super::{analyse_component, crop_where};
+use crate::detector::segment::segment;
+use crate::detector::thinning::thin;
+use crate::detector::{Detection, DetectorConfig, Fiber, FiberFlag, GrayImage, Polarity};
+
+/// Finds the fibers in `image` with the graph method: segmentation and thinning as the paper
+/// does them, then per component the pruned skeleton graph, its longest geodesic path (or the
+/// fibers of a resolved crossing), tip extension, flags, grasp points and measurements.
+///
+/// ```
+/// use fiber_ends::detector::{DetectorConfig, GrayImage, Method};
+/// use fiber_ends::detector::graph::detect::detect_graph;
+/// // A dark U-shaped fiber on a bright background.
+/// let (w, h) = (60, 50);
+/// let mut pixels = vec![220u8; w * h];
+/// for y in 5..40 {
+///     for x in (10..15).chain(40..45) {
+///         pixels[y * w + x] = 40;
+///     }
+/// }
+/// for y in 35..40 {
+///     for x in 10..45 {
+///         pixels[y * w + x] = 40;
+///     }
+/// }
+/// let image = GrayImage::from_u8(w, h, pixels).unwrap();
+/// let config = DetectorConfig { method: Method::Graph, ..DetectorConfig::default() };
+/// let d = detect_graph(&image, &config);
+/// assert_eq!(d.fibers.len(), 1);
+/// // The ends are the tops of the two arms (y = 5, edge at 4.5), whatever PCA would say.
+/// for end in &d.fibers[0].endpoints_px {
+///     assert!((end[1] - 4.5).abs() < 1.0, "{end:?}");
+/// }
+/// ```
+pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
+    let segmentation = segment(image, config);
+    let skeleton = thin(&segmentation.mask);
+    let components = &segmentation.components;
+    let mut fibers = Vec::new();
+    for (k, info) in components.info.iter().enumerate() {
+        let label = k as u32 + 1;
+        let is_label = |x: usize, y: usize| components.labels[y * components.width + x] == label;
+        let component = crop_where(&segmentation.mask, &info.bbox, is_label);
+        let component_skeleton = crop_where(&skeleton, &info.bbox, is_label);
+        let origin = [info.bbox.x, info.bbox.y];
+        let found = analyse_component(
+            &component,
+            &component_skeleton,
+            origin,
+            &segmentation.mask,
+            &config.graph,
+        );
+        for graph_fiber in found {
+            let mut fiber = Fiber {
+                id: fibers.len() as u32,
+                pixel_count: info.pixel_count,
+                major_axis_length: info.major_axis_length,
+                bbox: info.bbox,
+                ..Fiber::default()
+            };
+            if info.touches_border {
+                fiber.flags.push(FiberFlag::TouchesBorder);
+            }
+            graph_fiber.apply_to(&mut fiber);
+            fibers.push(fiber);
+        }
+    }
+    Detection {
+        width: image.width(),
+        height: image.height(),
+        threshold: segmentation.threshold,
+        fibers_dark: segmentation.polarity == Polarity::Dark,
+        fibers,
+    }
+}
