@@ -45,6 +45,9 @@ pub struct GraphParams {
     /// tail or thinning artefact and is pruned. Default `1.5`: a blunt tip's fork (about half a
     /// width) and bumps of the edge up to a width high go, a crossing fiber's arm stays.
     pub spur_factor: f64,
+    /// Before tip extension, this many widths of centreline are taken off each end: there
+    /// thinning bends towards a corner of the tip. Default `0.5`.
+    pub tip_trim_widths: f64,
     /// The end tangent for tip extension is fitted over this many widths of centreline
     /// (at least 3 px). Default `1.5`.
     pub tangent_fit_widths: f64,
@@ -56,6 +59,9 @@ pub struct GraphParams {
     /// An end branch whose mean width is under this fraction of the component's median width is
     /// a fibril, not a fiber. Default `0.6`.
     pub fibril_width_ratio: f64,
+    /// Junctions joined by a branch shorter than this many junction widths are one crossing
+    /// (thinning splits an X into two junctions a bridge apart). Default `2.0`.
+    pub junction_merge_widths: f64,
     /// A component whose area exceeds this multiple of (median width × (centreline length +
     /// median width)) holds more than one fiber can cover. Default `2.0`.
     pub max_area_ratio: f64,
@@ -85,10 +91,12 @@ impl Default for GraphParams {
     fn default() -> Self {
         GraphParams {
             spur_factor: 1.5,
+            tip_trim_widths: 0.5,
             tangent_fit_widths: 1.5,
             max_tip_extension_widths: 1.5,
             strand_min_widths: 2.5,
             fibril_width_ratio: 0.6,
+            junction_merge_widths: 2.0,
             max_area_ratio: 2.0,
             crossing_max_turn_deg: 35.0,
             kink_window_px: 6.0,
@@ -108,6 +116,7 @@ impl GraphParams {
     pub fn validate(&self) -> Result<(), ConfigError> {
         let non_negative = [
             ("graph.spur_factor", self.spur_factor),
+            ("graph.tip_trim_widths", self.tip_trim_widths),
             ("graph.tangent_fit_widths", self.tangent_fit_widths),
             (
                 "graph.max_tip_extension_widths",
@@ -115,6 +124,7 @@ impl GraphParams {
             ),
             ("graph.strand_min_widths", self.strand_min_widths),
             ("graph.fibril_width_ratio", self.fibril_width_ratio),
+            ("graph.junction_merge_widths", self.junction_merge_widths),
             ("graph.grasp_offset_px", self.grasp_offset_px),
             ("graph.clearance_radius_px", self.clearance_radius_px),
             (

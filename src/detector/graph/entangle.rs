@@ -77,15 +77,15 @@ pub fn assess(
     let strand: Vec<bool> = (0..graph.branches.len())
         .map(|b| is_strand(graph, b, distance, width, params))
         .collect();
-    let degree: Vec<usize> = (0..graph.nodes.len())
-        .map(|n| {
-            graph.nodes[n]
-                .branches
-                .iter()
-                .filter(|&&b| strand[b])
-                .count()
-        })
-        .collect();
+    let clusters = Clusters::new(graph, distance, &strand, params);
+    // Degree of each cluster: the strand ends at its nodes, bridges inside it not counted.
+    let mut degree = vec![0usize; graph.nodes.len()];
+    for (b, branch) in graph.branches.iter().enumerate() {
+        if strand[b] && !clusters.bridge[b] {
+            degree[clusters.of[branch.start]] += 1;
+            degree[clusters.of[branch.end]] += 1;
+        }
+    }
     let odd = degree.iter().filter(|&&d| d % 2 == 1).count();
     let fiber_estimate = (odd / 2).max(1);
     let mut reasons = Vec::new();
@@ -100,7 +100,7 @@ pub fn assess(
         reasons.push(EntangledReason::Area);
     }
     let strands = if fiber_estimate >= 2 {
-        resolve(graph, distance, &strand, params)
+        resolve(graph, distance, &strand, &clusters, params)
     } else {
         None
     };
@@ -108,6 +108,62 @@ pub fn assess(
         reasons,
         fiber_estimate,
         strands,
+    }
+}
+
+/// Junctions joined by a short branch act as one: thinning splits a crossing of two fibers into
+/// two junctions of three branches each, a bridge apart, and the fibers continue across the
+/// bridge, not at either junction alone.
+struct Clusters {
+    /// Representative node of each node's cluster (itself when alone).
+    of: Vec<usize>,
+    /// Branches inside a cluster.
+    bridge: Vec<bool>,
+}
+
+impl Clusters {
+    fn new(
+        graph: &SkeletonGraph,
+        distance: &DistanceMap,
+        strand: &[bool],
+        params: &GraphParams,
+    ) -> Clusters {
+        let mut of: Vec<usize> = (0..graph.nodes.len()).collect();
+        fn root(of: &mut [usize], mut n: usize) -> usize {
+            while of[n] != n {
+                of[n] = of[of[n]];
+                n = of[n];
+            }
+            n
+        }
+        let mut bridge = vec![false; graph.branches.len()];
+        for (b, branch) in graph.branches.iter().enumerate() {
+            let (s, e) = (branch.start, branch.end);
+            if !strand[b]
+                || s == e
+                || graph.nodes[s].kind != NodeKind::Junction
+                || graph.nodes[e].kind != NodeKind::Junction
+            {
+                continue;
+            }
+            let width = super::prune::junction_width(graph, s, distance)
+                .max(super::prune::junction_width(graph, e, distance));
+            if branch.length < params.junction_merge_widths * width {
+                let (rs, re) = (root(&mut of, s), root(&mut of, e));
+                if rs == re {
+                    // Already joined: a second short path between them is a small loop, which
+                    // is a fiber's own outline at the crossing, not a strand.
+                    bridge[b] = true;
+                    continue;
+                }
+                of[rs.max(re)] = rs.min(re);
+                bridge[b] = true;
+            }
+        }
+        for n in 0..of.len() {
+            of[n] = root(&mut of, n);
+        }
+        Clusters { of, bridge }
     }
 }
 
@@ -205,33 +261,42 @@ fn resolve(
     graph: &SkeletonGraph,
     distance: &DistanceMap,
     strand: &[bool],
+    clusters: &Clusters,
     params: &GraphParams,
 ) -> Option<Vec<Strand>> {
     let max_turn_cos = params.crossing_max_turn_deg.to_radians().cos();
-    // partner[(branch, at_start)] = the port the fiber continues through.
-    let mut partner: std::collections::HashMap<Port, Port> = std::collections::HashMap::new();
-    for n in 0..graph.nodes.len() {
-        if graph.nodes[n].kind != NodeKind::Junction {
+    // Every strand end at a junction, grouped by cluster.
+    let mut ports_of: std::collections::BTreeMap<usize, Vec<Port>> =
+        std::collections::BTreeMap::new();
+    for (b, branch) in graph.branches.iter().enumerate() {
+        if !strand[b] || clusters.bridge[b] {
             continue;
         }
-        let jw = super::prune::junction_width(graph, n, distance);
-        let mut ports: Vec<Port> = Vec::new();
-        for &b in &graph.nodes[n].branches {
-            if !strand[b] {
-                continue;
+        for (node, at_start) in [(branch.start, true), (branch.end, false)] {
+            if graph.nodes[node].kind == NodeKind::Junction {
+                ports_of
+                    .entry(clusters.of[node])
+                    .or_default()
+                    .push((b, at_start));
             }
-            let br = &graph.branches[b];
-            // A self-loop is listed twice at its node: once per end.
-            let port = if br.start == n && !ports.contains(&(b, true)) {
-                (b, true)
-            } else {
-                (b, false)
-            };
-            ports.push(port);
         }
+    }
+    let node_of_port = |(b, at_start): Port| {
+        if at_start {
+            graph.branches[b].start
+        } else {
+            graph.branches[b].end
+        }
+    };
+    // partner[port] = the port the fiber continues through.
+    let mut partner: std::collections::HashMap<Port, Port> = std::collections::HashMap::new();
+    for ports in ports_of.values() {
         let dirs: Vec<([f64; 2], f64)> = ports
             .iter()
-            .map(|&p| port_direction(graph, p, jw, distance))
+            .map(|&p| {
+                let jw = super::prune::junction_width(graph, node_of_port(p), distance);
+                port_direction(graph, p, jw, distance)
+            })
             .collect();
         let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
         for i in 0..ports.len() {
@@ -260,40 +325,29 @@ fn resolve(
         }
     }
 
-    let mut used = vec![false; graph.branches.len()];
+    let mut used: Vec<bool> = clusters.bridge.clone();
     let mut strands = Vec::new();
     // Fibers start at end points, then at junction ports nothing continues through.
-    let mut starts: Vec<Port> = Vec::new();
-    for n in 0..graph.nodes.len() {
-        for &b in &graph.nodes[n].branches {
-            if !strand[b] {
-                continue;
-            }
-            let port = (b, graph.branches[b].start == n);
-            let is_end = graph.nodes[n].kind == NodeKind::End;
-            if is_end || (graph.nodes[n].kind == NodeKind::Junction && !partner.contains_key(&port))
+    let mut starts: Vec<(bool, usize, usize, Port)> = Vec::new();
+    for (b, branch) in graph.branches.iter().enumerate() {
+        if !strand[b] || clusters.bridge[b] {
+            continue;
+        }
+        for port in [(b, true), (b, false)] {
+            let node = node_of_port(port);
+            let kind = graph.nodes[node].kind;
+            if kind == NodeKind::End || (kind == NodeKind::Junction && !partner.contains_key(&port))
             {
-                starts.push(port);
+                starts.push((kind != NodeKind::End, node, b, port));
             }
         }
+        let _ = branch;
     }
-    starts.sort_by_key(|&(b, s)| {
-        let node = if s {
-            graph.branches[b].start
-        } else {
-            graph.branches[b].end
-        };
-        (graph.nodes[node].kind != NodeKind::End, node, b)
-    });
-    for (b0, at_start) in starts {
+    starts.sort_unstable();
+    for (_, start_node, _, (b0, at_start)) in starts {
         if used[b0] {
             continue;
         }
-        let start_node = if at_start {
-            graph.branches[b0].start
-        } else {
-            graph.branches[b0].end
-        };
         let mut walk = Vec::new();
         let (mut b, mut forward) = (b0, at_start);
         let end_node;
@@ -301,18 +355,13 @@ fn resolve(
             used[b] = true;
             walk.push((b, !forward));
             let arrival: Port = (b, !forward);
-            let node = if forward {
-                graph.branches[b].end
-            } else {
-                graph.branches[b].start
-            };
             match partner.get(&arrival) {
                 Some(&(next, next_at_start)) if !used[next] => {
                     b = next;
                     forward = next_at_start;
                 }
                 _ => {
-                    end_node = node;
+                    end_node = node_of_port(arrival);
                     break;
                 }
             }

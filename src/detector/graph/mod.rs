@@ -262,6 +262,54 @@ fn component_touches_border(component: &Mask, origin: [usize; 2], image: &Mask) 
     })
 }
 
+/// Indices of the first and last centreline pixel kept once `trim` of arc length is taken off
+/// each free end (not a closed ring, not an end on a junction). A centreline too short to lose
+/// that much and keep a few pixels is kept whole.
+fn trimmed_range(
+    pixels: &[[usize; 2]],
+    trim: f64,
+    closed: bool,
+    ends_at_junction: [bool; 2],
+) -> (usize, usize) {
+    let last = pixels.len().saturating_sub(1);
+    if closed || trim <= 0.0 {
+        return (0, last);
+    }
+    let total = skeleton_graph::path_length(pixels);
+    if total < 2.0 * trim + 4.0 {
+        return (0, last);
+    }
+    let cut = |order: &mut dyn Iterator<Item = usize>| {
+        let mut arc = 0.0;
+        let mut previous: Option<usize> = None;
+        for i in order {
+            if let Some(p) = previous {
+                arc += skeleton_graph::path_length(&[pixels[p], pixels[i]]);
+            }
+            if arc >= trim {
+                return i;
+            }
+            previous = Some(i);
+        }
+        0
+    };
+    let lo = if ends_at_junction[0] {
+        0
+    } else {
+        cut(&mut (0..=last))
+    };
+    let hi = if ends_at_junction[1] {
+        last
+    } else {
+        cut(&mut (0..=last).rev())
+    };
+    if lo < hi {
+        (lo, hi)
+    } else {
+        (0, last)
+    }
+}
+
 /// Ends, measurements and grasp points of one centreline (flags are the caller's).
 fn describe(
     trace: &Trace,
@@ -272,16 +320,22 @@ fn describe(
     own: &impl Fn(usize, usize) -> bool,
     params: &GraphParams,
 ) -> GraphFiber {
-    let pixels = &trace.pixels;
-    let widths: Vec<f64> = pixels
+    let all_widths: Vec<f64> = trace
+        .pixels
         .iter()
         .map(|p| distance.width_at(p[0], p[1]))
         .collect();
-    let mut sorted = widths.clone();
+    let mut sorted = all_widths.clone();
     sorted.sort_by(f64::total_cmp);
     let width = sorted.get(sorted.len() / 2).copied().unwrap_or(1.0);
+    // The last half width or so of a thinned end bends towards a corner of the tip: leave it out
+    // of the tangent and extend from where the centreline is still on the fiber's axis.
+    let trim = params.tip_trim_widths * width;
+    let (lo, hi) = trimmed_range(&trace.pixels, trim, trace.closed, trace.ends_at_junction);
+    let pixels = &trace.pixels[lo..=hi];
+    let widths = &all_widths[lo..=hi];
     let fit = (params.tangent_fit_widths * width).max(3.0);
-    let reach = params.max_tip_extension_widths * width + 2.0;
+    let reach = params.max_tip_extension_widths * width + 2.0 + trim;
     let as_f64 = |p: [usize; 2]| [p[0] as f64, p[1] as f64];
     let extend = |from_start: bool| -> [f64; 2] {
         let k = if from_start { 0 } else { 1 };
@@ -294,11 +348,11 @@ fn describe(
             return as_f64(end);
         }
         let inward: Vec<[usize; 2]> = if from_start {
-            pixels.clone()
+            pixels.to_vec()
         } else {
             pixels.iter().rev().copied().collect()
         };
-        tip::extend_tip(comp, &inward, fit, reach).tip
+        tip::extend_tip(comp, &inward, fit, reach, width).tip
     };
     let (tip0, tip1) = (extend(true), extend(false));
 
@@ -310,7 +364,7 @@ fn describe(
     if tip0 != first {
         polyline.push(shift(tip0));
     }
-    for (p, &w) in pixels.iter().zip(&widths) {
+    for (p, &w) in pixels.iter().zip(widths) {
         width_at.push((polyline.len(), w));
         polyline.push(shift(as_f64(*p)));
     }

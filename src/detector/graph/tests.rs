@@ -389,3 +389,87 @@ fn crops_give_the_same_fibers_as_the_full_image() {
         assert!((a.measurements.contour_length_px - b.measurements.contour_length_px).abs() < 1e-9);
     }
 }
+
+/// The same shapes through the real thinning stage instead of a drawn centreline: its forks at
+/// blunt tips and its junction geometry are what the graph method meets in practice.
+mod with_thinning {
+    use super::*;
+    use crate::detector::thinning::thin;
+
+    fn analyse_thinned(d: &Drawn) -> Vec<GraphFiber> {
+        let skeleton = thin(&d.mask);
+        analyse_component(&d.mask, &skeleton, [0, 0], &d.mask, &GraphParams::default())
+    }
+
+    #[test]
+    fn u_hook_and_s_ends_within_a_pixel_or_two() {
+        let mut u = vec![[30.0, 10.0]];
+        u.extend(arc([55.0, 50.0], 25.0, PI, 0.0));
+        u.push([80.0, 10.0]);
+        let mut hook = vec![[20.0, 100.0], [20.0, 40.0]];
+        hook.extend(arc([40.0, 40.0], 20.0, PI, 2.5 * PI).into_iter().skip(1));
+        let mut s = arc([40.0, 30.0], 20.0, 0.0, -PI);
+        s.extend(
+            arc([40.0, 70.0], 20.0, 1.5 * PI, 0.5 * PI)
+                .into_iter()
+                .skip(1),
+        );
+        for (name, line, radius, tolerance) in [
+            ("U", u, 4.5, 1.5),
+            ("hook", hook, 3.5, 2.0),
+            ("S", s, 3.5, 2.0),
+        ] {
+            let d = draw(110, 120, &[(&line, radius)]);
+            let fibers = analyse_thinned(&d);
+            assert_eq!(fibers.len(), 1, "{name}");
+            assert!(fibers[0].flags.is_empty(), "{name}: {:?}", fibers[0].flags);
+            let truth = [line[0], *line.last().unwrap()];
+            assert_ends(&fibers[0], truth, tolerance);
+        }
+    }
+
+    #[test]
+    fn crossing_and_t_touch_are_entangled() {
+        let a = [[10.0, 15.0], [110.0, 85.0]];
+        let b = [[15.0, 90.0], [105.0, 10.0]];
+        let d = draw(120, 100, &[(&a, 3.5), (&b, 3.5)]);
+        let fibers = analyse_thinned(&d);
+        assert_eq!(fibers.len(), 2);
+        assert!(fibers
+            .iter()
+            .all(|f| f.flags.contains(&FiberFlag::Crossing)));
+
+        let bar = [[10.0, 20.0], [110.0, 20.0]];
+        let stem = [[60.0, 20.0], [60.0, 90.0]];
+        let d = draw(120, 100, &[(&bar, 3.5), (&stem, 3.5)]);
+        let fibers = analyse_thinned(&d);
+        assert!(!fibers.is_empty());
+        assert!(fibers
+            .iter()
+            .all(|f| f.flags.contains(&FiberFlag::Entangled)));
+    }
+
+    #[test]
+    fn border_end_is_marked() {
+        let line = [[-20.0, 30.0], [70.0, 40.0]];
+        let d = draw(100, 60, &[(&line, 3.5)]);
+        let fibers = analyse_thinned(&d);
+        assert_eq!(fibers.len(), 1);
+        let f = &fibers[0];
+        let left = if f.ends_px[0][0] < f.ends_px[1][0] {
+            0
+        } else {
+            1
+        };
+        assert!(
+            f.border_ends[left] && !f.border_ends[1 - left],
+            "{:?}",
+            f.ends_px
+        );
+        assert!(
+            dist(f.ends_px[1 - left], [70.0, 40.0]) < 1.5,
+            "{:?}",
+            f.ends_px
+        );
+    }
+}

@@ -28,28 +28,8 @@ pub fn bilinear(mask: &Mask, x: f64, y: f64) -> f64 {
     (1.0 - fy) * ((1.0 - fx) * v(0, 0) + fx * v(1, 0)) + fy * ((1.0 - fx) * v(0, 1) + fx * v(1, 1))
 }
 
-/// Unit direction of the centreline at its first pixel, pointing outwards, from the pixels
-/// within `fit_length` (arc length) of `centreline[0]`: in the frame of their principal axis, a
-/// least-squares parabola, whose slope at the end point is the tangent there. A straight-line
-/// fit would give the direction of the chord, half the fitted stretch back, which on a curled
-/// end points the extension off the fiber by half the stretch's turn. The parabola is only
-/// trusted where the stretch measurably bends: five pixels or more, a mean squared deviation
-/// from the straight axis above 0.1 px² (a straight line rounded to pixels stays under about
-/// 0.07; a 10 px stretch of a circle of radius 20 reaches 0.1), and a slope under 45° in the
-/// axis frame. Otherwise the principal axis is the tangent: on a straight stretch the
-/// parabola's end slope would follow the staircase (a few degrees off on average, against under
-/// one for the axis). `None` when there are fewer than two pixels to fit.
-pub fn end_tangent(centreline: &[[usize; 2]], fit_length: f64) -> Option<[f64; 2]> {
-    let mut points: Vec<[f64; 2]> = vec![to_f64(*centreline.first()?)];
-    let mut arc = 0.0;
-    for w in centreline.windows(2) {
-        let (a, b) = (to_f64(w[0]), to_f64(w[1]));
-        arc += ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
-        if arc > fit_length && points.len() >= 2 {
-            break;
-        }
-        points.push(b);
-    }
+/// Principal axis of `points`, oriented from their mean towards `points[0]`.
+fn outward_axis(points: &[[f64; 2]]) -> Option<[f64; 2]> {
     if points.len() < 2 {
         return None;
     }
@@ -58,7 +38,7 @@ pub fn end_tangent(centreline: &[[usize; 2]], fit_length: f64) -> Option<[f64; 2
         .iter()
         .fold([0.0, 0.0], |m, p| [m[0] + p[0] / n, m[1] + p[1] / n]);
     let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
-    for p in &points {
+    for p in points {
         let (dx, dy) = (p[0] - mean[0], p[1] - mean[1]);
         sxx += dx * dx;
         sxy += dx * dy;
@@ -66,79 +46,81 @@ pub fn end_tangent(centreline: &[[usize; 2]], fit_length: f64) -> Option<[f64; 2
     }
     // Principal axis of the 2x2 scatter matrix.
     let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
-    let mut axis = [angle.cos(), angle.sin()];
+    let axis = [angle.cos(), angle.sin()];
     let outward = [points[0][0] - mean[0], points[0][1] - mean[1]];
-    if axis[0] * outward[0] + axis[1] * outward[1] < 0.0 {
-        axis = [-axis[0], -axis[1]];
-    }
-    let normal = [-axis[1], axis[0]];
-    let frame: Vec<(f64, f64)> = points
-        .iter()
-        .map(|p| {
-            let (dx, dy) = (p[0] - mean[0], p[1] - mean[1]);
-            (dx * axis[0] + dy * axis[1], dx * normal[0] + dy * normal[1])
-        })
-        .collect();
-    let straight_residual = frame.iter().map(|&(_, v)| v * v).sum::<f64>() / n;
-    let slope = if frame.len() >= 5 && straight_residual > 0.1 {
-        parabola_fit(&frame).map(|(_, b, c)| b + 2.0 * c * frame[0].0)
+    Some(if axis[0] * outward[0] + axis[1] * outward[1] < 0.0 {
+        [-axis[0], -axis[1]]
     } else {
-        None
-    };
-    match slope {
-        Some(m) if m.abs() <= 1.0 => {
-            let norm = (1.0 + m * m).sqrt();
-            Some([
-                (axis[0] + m * normal[0]) / norm,
-                (axis[1] + m * normal[1]) / norm,
-            ])
-        }
-        _ => Some(axis),
-    }
+        axis
+    })
 }
 
-/// Coefficients `(a, b, c)` of the least-squares parabola `v = a + b u + c u^2` through
-/// `(u, v)`; `None` when the normal equations are singular.
-fn parabola_fit(points: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
-    // Normal equations in the moments of u.
-    let mut s = [0.0f64; 5];
-    let mut t = [0.0f64; 3];
-    for &(u, v) in points {
-        let mut p = 1.0;
-        for (k, sk) in s.iter_mut().enumerate() {
-            *sk += p;
-            if k < 3 {
-                t[k] += p * v;
-            }
-            p *= u;
+/// The centreline's direction at its first pixel, pointing outwards, and its curvature there
+/// (radians per pixel, positive when turning towards +angle as it runs outwards).
+///
+/// Straight: the principal axis of the pixels within `fit_length` (arc length) of
+/// `centreline[0]`. Curved: the pixels within twice that are split in two halves; each half's
+/// principal axis is the direction at its middle, their difference over the distance between
+/// the middles is the curvature, and the end's direction is the outer half's turned on by the
+/// curvature over the quarter stretch left to the end (exact on a circle; a line fit alone
+/// gives the direction half the stretch back and points a curled end off the fiber). The
+/// curved estimate is used only when the halves differ by more than the pixel staircase alone
+/// can make them (1.5 atan(1 / half length)). `None` when there are fewer than two pixels.
+pub fn end_direction(centreline: &[[usize; 2]], fit_length: f64) -> Option<([f64; 2], f64)> {
+    let mut points: Vec<[f64; 2]> = vec![to_f64(*centreline.first()?)];
+    let mut arcs = vec![0.0];
+    let mut arc = 0.0;
+    let long = 2.0 * fit_length;
+    for w in centreline.windows(2) {
+        let (a, b) = (to_f64(w[0]), to_f64(w[1]));
+        arc += ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+        if arc > long && points.len() >= 2 {
+            break;
         }
+        points.push(b);
+        arcs.push(arc);
     }
-    let m = [[s[0], s[1], s[2]], [s[1], s[2], s[3]], [s[2], s[3], s[4]]];
-    let det = |m: [[f64; 3]; 3]| {
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    };
-    let d = det(m);
-    if d.abs() < 1e-9 * s[4].max(1.0) {
-        return None;
+    let near = arcs.partition_point(|&a| a <= fit_length).max(2);
+    let straight = outward_axis(&points[..near.min(points.len())])?;
+    let length = *arcs.last().unwrap_or(&0.0);
+    let half = arcs.partition_point(|&a| a <= 0.5 * length);
+    if points.len() < 8 || half < 4 || points.len() - half < 4 {
+        return Some((straight, 0.0));
     }
-    let with = |col: usize| {
-        let mut r = m;
-        for row in 0..3 {
-            r[row][col] = t[row];
-        }
-        det(r) / d
-    };
-    Some((with(0), with(1), with(2)))
+    // Both halves oriented outwards (towards the end).
+    let outer = outward_axis(&points[..half])?;
+    let mut inner = outward_axis(&points[half - 1..])?;
+    if inner[0] * outer[0] + inner[1] * outer[1] < 0.0 {
+        inner = [-inner[0], -inner[1]];
+    }
+    let turn = (inner[0] * outer[1] - inner[1] * outer[0])
+        .atan2(inner[0] * outer[0] + inner[1] * outer[1]);
+    let half_length = 0.5 * length;
+    if turn.abs() < 1.5 * (1.0 / half_length.max(1.0)).atan() {
+        return Some((straight, 0.0));
+    }
+    let mid_outer = 0.5 * arcs[half - 1];
+    let mid_inner = 0.5 * (arcs[half - 1] + length);
+    let curvature = turn / (mid_inner - mid_outer).max(1.0);
+    let angle = outer[1].atan2(outer[0]) + curvature * mid_outer;
+    Some(([angle.cos(), angle.sin()], curvature))
+}
+
+/// Unit direction of the centreline at its first pixel, pointing outwards (see
+/// [`end_direction`]).
+pub fn end_tangent(centreline: &[[usize; 2]], fit_length: f64) -> Option<[f64; 2]> {
+    end_direction(centreline, fit_length).map(|(d, _)| d)
 }
 
 /// Marching step along the tangent, pixels; the crossing is then refined by bisection.
 const STEP: f64 = 0.25;
 
-/// Carries the end `centreline[0]` along its tangent (fitted over `fit_length` pixels of arc) to
-/// where the bilinear mask drops below 0.5, at most `max_extension` pixels. `component` must hold
-/// only the fiber's own component, so the tip never runs into a neighbour.
+/// Carries the end `centreline[0]` of a fiber `width` pixels wide to the middle of its end face
+/// ([`end_face_centre`], searched ahead along the tangent fitted over `fit_length` pixels of
+/// arc, at most `max_extension` pixels away). Where no end face is found, the end is marched
+/// along the tangent (bent by the measured curvature) to where the bilinear mask drops below
+/// 0.5. `component` must hold only the fiber's own component, so the tip never runs into a
+/// neighbour.
 ///
 /// ```
 /// use fiber_ends::detector::Mask;
@@ -147,7 +129,7 @@ const STEP: f64 = 0.25;
 /// let mut bar = Mask::new(15, 7);
 /// for y in 1..6 { for x in 1..13 { bar.set(x, y, true); } }
 /// let centreline: Vec<[usize; 2]> = (3..10).rev().map(|x| [x, 3]).collect();
-/// let end = extend_tip(&bar, &centreline, 6.0, 10.0);
+/// let end = extend_tip(&bar, &centreline, 6.0, 10.0, 5.0);
 /// assert!((end.tip[0] - 12.5).abs() < 1e-6 && (end.tip[1] - 3.0).abs() < 1e-9);
 /// ```
 pub fn extend_tip(
@@ -155,6 +137,7 @@ pub fn extend_tip(
     centreline: &[[usize; 2]],
     fit_length: f64,
     max_extension: f64,
+    width: f64,
 ) -> TipExtension {
     let Some(&first) = centreline.first() else {
         return TipExtension {
@@ -164,14 +147,27 @@ pub fn extend_tip(
         };
     };
     let start = to_f64(first);
-    let Some(direction) = end_tangent(centreline, fit_length) else {
+    let Some((direction, curvature)) = end_direction(centreline, fit_length) else {
         return TipExtension {
             tip: start,
             direction: [0.0, 0.0],
             extension: 0.0,
         };
     };
-    let at = |t: f64| [start[0] + t * direction[0], start[1] + t * direction[1]];
+    // The fiber goes on bending as it did: march along the circle of the measured curvature.
+    let angle0 = direction[1].atan2(direction[0]);
+    let at = |t: f64| {
+        let k = curvature;
+        if (k * t).abs() < 1e-9 {
+            [start[0] + t * direction[0], start[1] + t * direction[1]]
+        } else {
+            let a = angle0 + k * t;
+            [
+                start[0] + (a.sin() - angle0.sin()) / k,
+                start[1] - (a.cos() - angle0.cos()) / k,
+            ]
+        }
+    };
     let inside = |t: f64| {
         let p = at(t);
         bilinear(component, p[0], p[1]) >= 0.5
@@ -197,11 +193,114 @@ pub fn extend_tip(
             }
         }
     }
+    let marched = at(inner);
+    let within_cap = |p: &[f64; 2]| {
+        (p[0] - start[0]).powi(2) + (p[1] - start[1]).powi(2) <= (max_extension + 0.5).powi(2)
+    };
+    let tip = end_face_centre(component, first, direction, max_extension + 1.0, width)
+        .filter(within_cap)
+        .unwrap_or(marched);
     TipExtension {
-        tip: at(inner),
+        tip,
         direction,
-        extension: inner,
+        extension: ((tip[0] - start[0]).powi(2) + (tip[1] - start[1]).powi(2)).sqrt(),
     }
+}
+
+/// The middle of the fiber's end face: the component's edge pixels ahead of `start` (within 60°
+/// of `direction`, within `reach` along paths inside the component) that are farthest from it,
+/// those within half a radius of the farthest, averaged, then moved half a pixel out to the edge
+/// itself. A flat end face and a rounded one both average to their middle, so the end does not
+/// depend on the last few degrees of the tangent, which thinning bends towards a corner of the
+/// tip. Paths stay inside the component, so another part of a curled fiber lying close ahead is
+/// not taken for the tip. `None` when no edge pixel lies ahead.
+pub fn end_face_centre(
+    component: &Mask,
+    start: [usize; 2],
+    direction: [f64; 2],
+    reach: f64,
+    width: f64,
+) -> Option<[f64; 2]> {
+    let r = reach.ceil() as usize + 1;
+    let (x0, y0) = (start[0].saturating_sub(r), start[1].saturating_sub(r));
+    let (x1, y1) = (
+        (start[0] + r).min(component.width.saturating_sub(1)),
+        (start[1] + r).min(component.height.saturating_sub(1)),
+    );
+    let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
+    let mut dist = vec![f64::INFINITY; w * h];
+    let local = |x: usize, y: usize| (y - y0) * w + (x - x0);
+    if !component.get(start[0], start[1]) {
+        return None;
+    }
+    // Dijkstra with 1 / sqrt(2) steps; the window is small (a few hundred pixels).
+    let mut heap = std::collections::BinaryHeap::new();
+    dist[local(start[0], start[1])] = 0.0;
+    heap.push((std::cmp::Reverse(0u64), start));
+    while let Some((std::cmp::Reverse(key), p)) = heap.pop() {
+        let d = key as f64 / 1e6;
+        if d > dist[local(p[0], p[1])] + 1e-9 || d > reach {
+            continue;
+        }
+        for dy in -1isize..=1 {
+            for dx in -1isize..=1 {
+                if dx == 0 && dy == 0 {
+                    continue;
+                }
+                let (nx, ny) = (p[0] as isize + dx, p[1] as isize + dy);
+                if nx < x0 as isize || ny < y0 as isize || nx > x1 as isize || ny > y1 as isize {
+                    continue;
+                }
+                let (nx, ny) = (nx as usize, ny as usize);
+                if !component.get(nx, ny) {
+                    continue;
+                }
+                let step = if dx != 0 && dy != 0 {
+                    std::f64::consts::SQRT_2
+                } else {
+                    1.0
+                };
+                let nd = d + step;
+                if nd < dist[local(nx, ny)] {
+                    dist[local(nx, ny)] = nd;
+                    heap.push((std::cmp::Reverse((nd * 1e6) as u64), [nx, ny]));
+                }
+            }
+        }
+    }
+    let cos_limit = 60f64.to_radians().cos();
+    let mut edge: Vec<([f64; 2], f64)> = Vec::new();
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            let g = dist[local(x, y)];
+            if !g.is_finite() || g > reach {
+                continue;
+            }
+            let on_edge = [(1isize, 0isize), (-1, 0), (0, 1), (0, -1)]
+                .iter()
+                .any(|&(dx, dy)| !component.get_padded(x as isize + dx, y as isize + dy));
+            if !on_edge {
+                continue;
+            }
+            let (vx, vy) = (x as f64 - start[0] as f64, y as f64 - start[1] as f64);
+            let len = (vx * vx + vy * vy).sqrt();
+            if len < 1.0 || (vx * direction[0] + vy * direction[1]) < cos_limit * len {
+                continue;
+            }
+            edge.push(([x as f64, y as f64], g));
+        }
+    }
+    let farthest = edge.iter().map(|e| e.1).fold(f64::NEG_INFINITY, f64::max);
+    if !farthest.is_finite() {
+        return None;
+    }
+    let keep = farthest - 0.25 * width;
+    let chosen: Vec<[f64; 2]> = edge.iter().filter(|e| e.1 >= keep).map(|e| e.0).collect();
+    let n = chosen.len() as f64;
+    let c = chosen
+        .iter()
+        .fold([0.0, 0.0], |m, p| [m[0] + p[0] / n, m[1] + p[1] / n]);
+    Some([c[0] + 0.5 * direction[0], c[1] + 0.5 * direction[1]])
 }
 
 fn to_f64(p: [usize; 2]) -> [f64; 2] {
@@ -252,7 +351,7 @@ mod tests {
     fn tangent_of_a_circular_end_is_the_circle_tangent() {
         // The last 12 px of a circle of radius 20 ending at angle 0 while running
         // anticlockwise in image terms: tangent there is (0, 1).
-        let pts: Vec<[usize; 2]> = (0..=12)
+        let pts: Vec<[usize; 2]> = (0..=24)
             .map(|k| {
                 let t = -(k as f64) / 20.0;
                 [
@@ -284,7 +383,7 @@ mod tests {
                 ]
             })
             .collect();
-        let end = extend_tip(&m, &centreline, 10.5, 14.0);
+        let end = extend_tip(&m, &centreline, 10.5, 14.0, 7.0);
         let err = ((end.tip[0] - b[0]).powi(2) + (end.tip[1] - b[1]).powi(2)).sqrt();
         // The flat end face is rasterised to whole pixels: within one pixel of the true end.
         assert!(err < 1.0, "tip {:?}, error {err}", end.tip);
@@ -302,13 +401,13 @@ mod tests {
             ".##.......",
         ]);
         let centreline = vec![[7, 1], [6, 1], [5, 1], [4, 1], [3, 1]];
-        let end = extend_tip(&m, &centreline, 4.0, 100.0);
+        let end = extend_tip(&m, &centreline, 4.0, 100.0, 2.0);
         assert!(bilinear(&m, end.tip[0], end.tip[1]) >= 0.5);
         assert!((end.tip[0] - 8.5).abs() < 1e-6);
-        let capped = extend_tip(&m, &centreline, 4.0, 0.5);
+        let capped = extend_tip(&m, &centreline, 4.0, 0.5, 2.0);
         assert!((capped.extension - 0.5).abs() < 1e-12);
         // A single pixel has no direction: the tip stays put.
-        let lone = extend_tip(&m, &[[2, 2]], 4.0, 5.0);
+        let lone = extend_tip(&m, &[[2, 2]], 4.0, 5.0, 2.0);
         assert_eq!(lone.tip, [2.0, 2.0]);
         assert_eq!(lone.direction, [0.0, 0.0]);
     }
