@@ -84,6 +84,7 @@ mod tests {
             },
             flags: vec![],
             skeleton_px: vec![[9, 5], [10, 5], [11, 5], [15, 5]],
+            ..Fiber::default()
         };
         let det = Detection {
             width: 20,

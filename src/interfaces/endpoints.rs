@@ -210,6 +210,7 @@ mod tests {
             },
             flags,
             skeleton_px: vec![],
+            ..detector::Fiber::default()
         }
     }
 
