@@ -31,6 +31,7 @@ pub enum PolarityArg {
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
 pub enum MethodArg {
     Paper,
+    Graph,
 }
 
 impl DetectorArgs {
@@ -53,6 +54,7 @@ impl DetectorArgs {
         if let Some(method) = self.method {
             config.method = match method {
                 MethodArg::Paper => Method::Paper,
+                MethodArg::Graph => Method::Graph,
             };
         }
         config.validate().map_err(|e| e.to_string())?;
