@@ -45,6 +45,10 @@ pub struct GraphParams {
     /// tail or thinning artefact and is pruned. Default `1.5`: a blunt tip's fork (about half a
     /// width) and bumps of the edge up to a width high go, a crossing fiber's arm stays.
     pub spur_factor: f64,
+    /// At a junction where a fiber body meets only end branches shorter than this many widths,
+    /// the straightest one is the fiber's end and the others are fibril tails, pruned whatever
+    /// their length. Default `4`.
+    pub tip_fork_max_widths: f64,
     /// Before tip extension, this many widths of centreline are taken off each end: there
     /// thinning bends towards a corner of the tip. Default `0.5`.
     pub tip_trim_widths: f64,
@@ -91,6 +95,7 @@ impl Default for GraphParams {
     fn default() -> Self {
         GraphParams {
             spur_factor: 1.5,
+            tip_fork_max_widths: 4.0,
             tip_trim_widths: 0.5,
             tangent_fit_widths: 1.5,
             max_tip_extension_widths: 1.5,
@@ -116,6 +121,7 @@ impl GraphParams {
     pub fn validate(&self) -> Result<(), ConfigError> {
         let non_negative = [
             ("graph.spur_factor", self.spur_factor),
+            ("graph.tip_fork_max_widths", self.tip_fork_max_widths),
             ("graph.tip_trim_widths", self.tip_trim_widths),
             ("graph.tangent_fit_widths", self.tangent_fit_widths),
             (

@@ -196,12 +196,12 @@ fn is_strand(
 }
 
 /// One end of a branch at a junction: the branch, and whether it is the branch's start.
-type Port = (usize, bool);
+pub(super) type Port = (usize, bool);
 
 /// Direction leaving the junction along a branch, and the fiber width there: the chord over the
 /// stretch from half a junction width to two more widths along the branch, where the junction's
 /// own distortion of the skeleton has faded.
-fn port_direction(
+pub(super) fn port_direction(
     graph: &SkeletonGraph,
     (b, at_start): Port,
     junction_width: f64,

@@ -168,7 +168,7 @@ pub fn analyse_component(
             .collect()
     };
     let distance = distance::euclidean_distance(&comp);
-    let pruned = prune::prune_spurs(&skel, &distance, params.spur_factor);
+    let pruned = prune::prune(&skel, &distance, params);
     let graph = &pruned.graph;
     if graph.nodes.is_empty() {
         return Vec::new();

@@ -4,6 +4,7 @@
 
 use super::distance::DistanceMap;
 use super::skeleton_graph::{NodeKind, SkeletonGraph};
+use crate::detector::GraphParams;
 use crate::detector::Mask;
 
 /// The pruned skeleton and its graph.
@@ -70,20 +71,114 @@ pub fn prune_spurs(skeleton: &Mask, distance: &DistanceMap, spur_factor: f64) ->
                 removed_spurs,
             };
         }
-        for &b in &spurs {
-            for &p in &graph.branches[b].path {
-                let keep = graph.nodes.iter().any(|n| {
-                    n.kind == NodeKind::Junction
-                        && n.pixels
-                            .binary_search_by_key(&(p[1], p[0]), |q| (q[1], q[0]))
-                            .is_ok()
-                });
-                if !keep {
-                    skeleton.set(p[0], p[1], false);
-                }
+        remove_branches(&mut skeleton, &graph, &spurs);
+        removed_spurs += spurs.len();
+    }
+}
+
+/// Spur pruning preceded, round by round, by the tip-fork rule.
+///
+/// A junction where one fiber body meets only end branches, all shorter than
+/// `tip_fork_max_widths` widths, is a tip with fibril tails growing out of it (paper Figure 4):
+/// the end branch that continues the body straightest is the fiber's own end, every other one
+/// is a tail and goes, however long it is. Length alone would get this wrong: a tail leaving
+/// near the tip is often longer than the stub of body beyond its junction. Then the spur rule
+/// of [`prune_spurs`] runs as there. Each round applies one of the two rules, forks first.
+pub fn prune(skeleton: &Mask, distance: &DistanceMap, params: &GraphParams) -> Pruned {
+    let mut skeleton = skeleton.clone();
+    let mut removed_spurs = 0;
+    loop {
+        let graph = SkeletonGraph::build(&skeleton);
+        let mut doomed = tip_fork_tails(&graph, distance, params);
+        if doomed.is_empty() {
+            doomed = (0..graph.branches.len())
+                .filter(|&b| is_spur(&graph, b, distance, params.spur_factor))
+                .collect();
+        }
+        if doomed.is_empty() || doomed.len() == graph.branches.len() {
+            return Pruned {
+                skeleton,
+                graph,
+                removed_spurs,
+            };
+        }
+        remove_branches(&mut skeleton, &graph, &doomed);
+        removed_spurs += doomed.len();
+    }
+}
+
+/// The tails of every tip fork (see [`prune`]).
+fn tip_fork_tails(
+    graph: &SkeletonGraph,
+    distance: &DistanceMap,
+    params: &GraphParams,
+) -> Vec<usize> {
+    let mut tails = Vec::new();
+    for (n, node) in graph.nodes.iter().enumerate() {
+        if node.kind != NodeKind::Junction || node.degree() < 3 {
+            continue;
+        }
+        let jw = junction_width(graph, n, distance);
+        let limit = params.tip_fork_max_widths * jw;
+        let is_end_branch = |b: usize| {
+            let br = &graph.branches[b];
+            br.start != br.end && graph.nodes[br.other(n)].kind == NodeKind::End
+        };
+        let (ends, bodies): (Vec<usize>, Vec<usize>) =
+            node.branches.iter().partition(|&&b| is_end_branch(b));
+        let body = match bodies.as_slice() {
+            [body] => *body,
+            // Only end branches: the longest is the body.
+            [] => match ends.iter().copied().max_by(|&a, &b| {
+                graph.branches[a]
+                    .length
+                    .total_cmp(&graph.branches[b].length)
+            }) {
+                Some(b) => b,
+                None => continue,
+            },
+            _ => continue,
+        };
+        let forks: Vec<usize> = ends.iter().copied().filter(|&b| b != body).collect();
+        if forks.len() < 2 || forks.iter().any(|&b| graph.branches[b].length >= limit) {
+            continue;
+        }
+        let leaving = |b: usize| {
+            let at_start = graph.branches[b].start == n;
+            super::entangle::port_direction(graph, (b, at_start), jw, distance).0
+        };
+        let body_direction = leaving(body);
+        // Straightness of the continuation from the body into each fork branch.
+        let straightest = forks
+            .iter()
+            .copied()
+            .map(|b| {
+                let d = leaving(b);
+                (-(d[0] * body_direction[0] + d[1] * body_direction[1]), b)
+            })
+            .max_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)))
+            .map(|(_, b)| b);
+        tails.extend(forks.into_iter().filter(|&b| Some(b) != straightest));
+    }
+    tails.sort_unstable();
+    tails.dedup();
+    tails
+}
+
+/// Clears the pixels of `branches`, except junction pixels.
+fn remove_branches(skeleton: &mut Mask, graph: &SkeletonGraph, branches: &[usize]) {
+    for &b in branches {
+        for &p in &graph.branches[b].path {
+            let keep = graph.nodes.iter().any(|n| {
+                n.kind == NodeKind::Junction
+                    && n.pixels
+                        .binary_search_by_key(&(p[1], p[0]), |q| (q[1], q[0]))
+                        .is_ok()
+            });
+            if !keep {
+                skeleton.set(p[0], p[1], false);
             }
         }
-        removed_spurs += spurs.len();
     }
 }
 
@@ -204,5 +299,32 @@ mod tests {
         assert_eq!(pruned.removed_spurs, 2);
         assert_eq!(pruned.graph.branches.len(), 1);
         assert_eq!(pruned.graph.branches[0].path.last(), Some(&[32, 10]));
+    }
+
+    #[test]
+    fn tail_longer_than_the_stub_at_a_tip_is_the_one_that_goes() {
+        // Body along y = 20 to x = 60, its stub on to x = 66 (6 px), and a tail of 18 px
+        // leaving the junction at 45 degrees: the spur rule alone would keep the tail.
+        let mut fiber = Mask::new(100, 60);
+        let mut skeleton = Mask::new(100, 60);
+        for x in 5..=66 {
+            skeleton.set(x, 20, true);
+            for y in 16..=24 {
+                fiber.set(x, y, true);
+            }
+        }
+        for k in 1..=18 {
+            skeleton.set(60 + k, 20 + k, true);
+            for dy in 0..2 {
+                fiber.set(60 + k, 20 + k + dy, true);
+            }
+        }
+        let d = euclidean_distance(&fiber);
+        let spurs_only = prune_spurs(&skeleton, &d, 1.5);
+        assert!(spurs_only.skeleton.get(78, 38) && !spurs_only.skeleton.get(66, 20));
+        let pruned = prune(&skeleton, &d, &GraphParams::default());
+        assert!(!pruned.skeleton.get(78, 38), "the tail is gone");
+        assert!(pruned.skeleton.get(66, 20), "the stub stays");
+        assert_eq!(pruned.graph.branches.len(), 1);
     }
 }
