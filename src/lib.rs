@@ -4,4 +4,5 @@
 //! else — the command line, overlays, ROS 2, rosbag replay and calibration —
 //! is an adapter around it.
 
+pub mod bag;
 pub mod detector;
