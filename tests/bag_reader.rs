@@ -69,6 +69,21 @@ fn every_test_bag_reads_in_timestamp_order() {
 }
 
 #[test]
+fn the_mcap_test_bags_have_zstd_chunks() {
+    for name in ["mono8_mcap", "split_mcap", "compressed_png_mcap"] {
+        let bag = Bag::open(&testdata(name)).unwrap();
+        for file in bag.files() {
+            let data = fs::read(file).unwrap();
+            let summary = mcap::Summary::read(&data).unwrap().unwrap();
+            assert!(!summary.chunk_indexes.is_empty());
+            for chunk in &summary.chunk_indexes {
+                assert_eq!(chunk.compression, "zstd", "{}", file.display());
+            }
+        }
+    }
+}
+
+#[test]
 fn mcap_db3_split_and_lone_file_hold_the_same_messages() {
     let (reference, _) = read_all(&Bag::open(&testdata("mono8_mcap")).unwrap(), None);
     let lone = testdata("mono8_mcap").join("mono8_mcap.mcap");
