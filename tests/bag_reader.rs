@@ -332,3 +332,21 @@ fn an_unfinished_mcap_without_footer_is_recovered() {
     let lone = Bag::open(&file).unwrap();
     assert_eq!(lone.topics()[0].message_count, 2);
 }
+
+#[test]
+fn an_absurd_record_length_is_an_error_not_an_allocation() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("absurd.mcap");
+    let original = fs::read(testdata("mono8_mcap").join("mono8_mcap.mcap")).unwrap();
+    // Keep the magic and the header record, then claim a chunk of 2^60 bytes.
+    let header_len = u64::from_le_bytes(original[9..17].try_into().unwrap()) as usize;
+    let mut data = original[..17 + header_len].to_vec();
+    data.push(0x06);
+    data.extend_from_slice(&(1u64 << 60).to_le_bytes());
+    data.extend_from_slice(&[0u8; 64]);
+    fs::write(&path, &data).unwrap();
+    let err = Bag::open(&path).unwrap_err();
+    assert_eq!(err.path, path);
+    let text = err.to_string();
+    assert!(text.contains("MCAP"), "{text}");
+}

@@ -14,6 +14,10 @@ use memmap2::Mmap;
 use super::error::{BagError, BagErrorKind};
 use super::reader::BagMessage;
 
+/// Largest record (and decompressed chunk) accepted: a damaged length field must not make us
+/// allocate without bound. A 1600x1200 mono8 frame is 1.9 MB; rosbag2 chunks are about 1 MB.
+const RECORD_LENGTH_LIMIT: usize = 1 << 30;
+
 /// The first bytes of every MCAP file.
 pub(crate) const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
@@ -95,7 +99,9 @@ impl McapCursor {
                 }
                 // Without a topic filter (topic listing) nothing needs to be decompressed.
                 let wanted = topic.unwrap_or("");
-                let options = IndexedReaderOptions::new().include_topics([wanted.to_string()]);
+                let options = IndexedReaderOptions::new()
+                    .include_topics([wanted.to_string()])
+                    .with_record_length_limit(RECORD_LENGTH_LIMIT);
                 let reader = IndexedReader::new_with_options(&summary, options)
                     .map_err(|err| BagError::new(path, BagErrorKind::Mcap(err.to_string())))?;
                 let counts = summary
@@ -297,7 +303,9 @@ impl Sink {
 
 fn linear_mode(unfinished: bool) -> Mode {
     // An unfinished file has no end magic; a finished one without summary does.
-    let options = LinearReaderOptions::default().with_skip_end_magic(unfinished);
+    let options = LinearReaderOptions::default()
+        .with_skip_end_magic(unfinished)
+        .with_record_length_limit(RECORD_LENGTH_LIMIT);
     Mode::Linear {
         reader: LinearReader::new_with_options(options),
         fed: 0,
