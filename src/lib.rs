@@ -6,3 +6,6 @@
 
 pub mod bag;
 pub mod detector;
+pub mod interfaces;
+pub mod overlay;
+pub mod ros;
