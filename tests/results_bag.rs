@@ -43,7 +43,7 @@ fn rosbags_reads_a_bag_of_a_standard_type_from_its_embedded_schema() {
     let mut writer =
         ResultBagWriter::create(&dir, "/notes", "std_msgs/msg/String", "string data\n").unwrap();
     for (stamp, text) in [(100u64, "one"), (200, "two")] {
-        let data = fiber_ends::bag::cdr::encode(&text.to_string()).unwrap();
+        let data = fiber_ends::interfaces::cdr::to_cdr_bytes(&text.to_string()).unwrap();
         writer.write(stamp, &data).unwrap();
     }
     writer.finish().unwrap();

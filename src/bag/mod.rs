@@ -2,10 +2,9 @@
 //!
 //! [`Bag`] opens a rosbag2 directory (`metadata.yaml` plus its storage files, MCAP or SQLite3,
 //! split bags in order) or a lone `.mcap`/`.db3` file and yields the raw messages of one topic in
-//! timestamp order. [`cdr`] strips the CDR encapsulation. [`ResultBagWriter`] writes a rosbag2
+//! timestamp order. [`ResultBagWriter`] writes a rosbag2
 //! MCAP bag message by message, so an interrupted run keeps what it wrote.
 
-pub mod cdr;
 mod error;
 mod mcap_storage;
 pub mod metadata;

@@ -121,6 +121,29 @@ pub fn ros2msg_definition<'a>(
     Ok(text)
 }
 
+/// The package's own definitions, from the interface package in `msg/`.
+const FIBER_ENDS_DEFINITIONS: &[(&str, &str)] = &[
+    (
+        "fiber_ends_msgs/FiberEndpoints",
+        include_str!("../../msg/msg/FiberEndpoints.msg"),
+    ),
+    (
+        "fiber_ends_msgs/Fiber",
+        include_str!("../../msg/msg/Fiber.msg"),
+    ),
+];
+
+/// The schema text of `fiber_ends_msgs/msg/FiberEndpoints` as rosbag2 would embed it.
+pub fn fiber_endpoints_definition() -> Result<String, SchemaError> {
+    ros2msg_definition("fiber_ends_msgs/msg/FiberEndpoints", |name| {
+        FIBER_ENDS_DEFINITIONS
+            .iter()
+            .chain(STANDARD_DEFINITIONS)
+            .find(|(known, _)| *known == name)
+            .map(|(_, text)| *text)
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -138,6 +161,22 @@ mod tests {
                 "builtin_interfaces/Duration"
             ]
         );
+    }
+
+    #[test]
+    fn fiber_endpoints_schema_holds_every_dependency_once() {
+        let text = fiber_endpoints_definition().unwrap();
+        assert!(text.starts_with(include_str!("../../msg/msg/FiberEndpoints.msg")));
+        for name in [
+            "std_msgs/Header",
+            "builtin_interfaces/Time",
+            "geometry_msgs/Point",
+            "fiber_ends_msgs/Fiber",
+            "builtin_interfaces/Duration",
+        ] {
+            let line = format!("{SEPARATOR}\nMSG: {name}\n");
+            assert_eq!(text.matches(&line).count(), 1, "{name} in\n{text}");
+        }
     }
 
     #[test]
