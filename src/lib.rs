@@ -5,6 +5,7 @@
 //! is an adapter around it.
 
 pub mod bag;
+pub mod cli;
 pub mod detector;
 pub mod interfaces;
 pub mod overlay;
