@@ -1,17 +1,50 @@
+//! The `fiber-ends` command line: parses the subcommand and hands it to `fiber_ends::cli`.
+
 use std::process::ExitCode;
 
-use clap::Parser;
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "fiber-ends",
+    version,
+    about = "Finds both ends of every paper fiber in a camera image"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Fit a pixel-to-table calibration to point correspondences and store it in a calibration file.
+    Calibrate(fiber_ends::cli::calibrate::CalibrateArgs),
+    /// Run the ROS 2 node: camera images in, fiber endpoints out.
+    ///
+    /// Takes the ROS 2 command-line subset: `--ros-args -p name:=value
+    /// --params-file FILE -r __node:=name -r __ns:=/ns -r from:=to`.
+    Node {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        ros_args: Vec<String>,
+    },
+    /// Run the detector over every image of a rosbag2 recording, without a ROS graph.
+    Replay(fiber_ends::cli::replay::ReplayArgs),
+}
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.first().map(String::as_str) == Some("node") {
-        return fiber_ends::ros::run(&args[1..]);
-    }
-    let cli = fiber_ends::cli::Cli::parse();
-    match fiber_ends::cli::run(cli) {
+    let result = match Cli::parse().command {
+        Command::Calibrate(args) => {
+            fiber_ends::cli::calibrate::run(args).map_err(|e| e.to_string())
+        }
+        Command::Node { ros_args } => return fiber_ends::ros::run(&ros_args),
+        Command::Replay(args) => fiber_ends::cli::replay::run(args)
+            .map(|_| ())
+            .map_err(|e| format!("error: {e}")),
+    };
+    match result {
         Ok(()) => ExitCode::SUCCESS,
-        Err(err) => {
-            eprintln!("fiber-ends: error: {err}");
+        Err(message) => {
+            eprintln!("fiber-ends: {message}");
             ExitCode::FAILURE
         }
     }
