@@ -1,4 +1,6 @@
 //! The `fiber-ends` subcommands, one module each; `src/main.rs` only dispatches.
 
 pub mod calibrate;
+pub mod detect;
 pub mod replay;
+pub mod settings;

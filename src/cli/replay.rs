@@ -9,8 +9,10 @@ use std::time::{Duration, Instant};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::Serialize;
 
+use super::detect::{timed_detect, ImageReport};
+use super::settings::DetectorArgs;
 use crate::bag::{self, Bag, BagError, BagMessage, ResultBagWriter};
-use crate::detector::{self, DetectorConfig, Fiber, GrayImage};
+use crate::detector::{Detection, GrayImage};
 use crate::interfaces::cdr::{from_cdr_bytes, to_cdr_bytes};
 use crate::interfaces::endpoints::{endpoints_message, FrameCounters, ScaledPixels};
 use crate::interfaces::image_convert::{compressed_to_gray, image_to_gray, ConvertLimits};
@@ -33,12 +35,8 @@ pub struct ReplayArgs {
     /// (a new rosbag2 MCAP bag with fiber_ends_msgs/msg/FiberEndpoints on /fiber_ends/endpoints).
     #[arg(long = "out", value_name = "FILE.jsonl|DIR")]
     pub outputs: Vec<PathBuf>,
-    /// Detector settings, YAML or JSON (the DetectorConfig fields); flags override it.
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
-    /// Side of the background median window (0 = off; the paper used 50 for wet images).
-    #[arg(long, value_name = "N")]
-    pub median: Option<usize>,
+    #[command(flatten)]
+    pub detector: DetectorArgs,
     /// Pixel-to-stage calibration file for the `ends` of the results bag.
     #[arg(long, value_name = "FILE")]
     pub calibration: Option<PathBuf>,
@@ -62,8 +60,8 @@ pub struct ReplaySummary {
 pub enum ReplayError {
     #[error(transparent)]
     Bag(#[from] BagError),
-    #[error("{}: {reason}", path.display())]
-    Config { path: PathBuf, reason: String },
+    #[error("{0}")]
+    Config(String),
     #[error("{0}")]
     Usage(String),
     #[error("{}: {source}", path.display())]
@@ -75,18 +73,15 @@ pub enum ReplayError {
     Incomplete { frames: u64, errors: u64 },
 }
 
-/// One line of the JSON-lines output: where the frame is in the bag, then what `detect --json`
-/// reports for it.
+/// One line of the JSON-lines output: where the frame is in the bag, then exactly the fields
+/// of `detect --json` (with the topic as `image`).
 #[derive(Serialize)]
 struct FrameRecord<'a> {
     bag_time_ns: u64,
     header_stamp: Stamp,
     frame_index: u64,
-    image: &'a str,
-    width: usize,
-    height: usize,
-    fibers: &'a [Fiber],
-    elapsed_ms: f64,
+    #[serde(flatten)]
+    report: ImageReport<'a>,
 }
 
 #[derive(Serialize)]
@@ -136,37 +131,6 @@ impl Output {
     }
 }
 
-/// Loads the detector settings as `detect` does: the file (YAML or JSON), then flag overrides.
-pub fn load_config(
-    path: Option<&Path>,
-    median: Option<usize>,
-) -> Result<DetectorConfig, ReplayError> {
-    let mut config = match path {
-        Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|err| ReplayError::Config {
-                path: path.to_path_buf(),
-                reason: err.to_string(),
-            })?;
-            // JSON is YAML, so one parser takes both.
-            serde_norway::from_str::<DetectorConfig>(&text).map_err(|err| ReplayError::Config {
-                path: path.to_path_buf(),
-                reason: err.to_string(),
-            })?
-        }
-        None => DetectorConfig::default(),
-    };
-    if let Some(median) = median {
-        config.median_window = median;
-    }
-    config.validate().map_err(|err| ReplayError::Config {
-        path: path
-            .map(Path::to_path_buf)
-            .unwrap_or_else(|| "--median".into()),
-        reason: err.to_string(),
-    })?;
-    Ok(config)
-}
-
 /// Decodes one image message into its header and the detector's image.
 fn decode_frame(
     message: &BagMessage,
@@ -206,7 +170,7 @@ pub fn run(args: ReplayArgs) -> Result<ReplaySummary, ReplayError> {
                 .into(),
         ));
     }
-    let config = load_config(args.config.as_deref(), args.median)?;
+    let config = args.detector.resolve().map_err(ReplayError::Config)?;
     let mapper = ScaledPixels::new(args.meters_per_pixel).map_err(ReplayError::Usage)?;
     let bag = Bag::open(&args.bag)?;
     let topic = bag.image_topic(args.topic.as_deref())?.clone();
@@ -248,8 +212,9 @@ pub fn run(args: ReplayArgs) -> Result<ReplaySummary, ReplayError> {
                 continue;
             }
         };
-        let detection = detector::detect(&image, &config);
-        let elapsed = frame_started.elapsed();
+        let (detection, detect_ms) = timed_detect(&image, &config);
+        // Conversion included, as the node reports it in processing_time.
+        let processing = frame_started.elapsed();
         for output in &mut outputs {
             write_result(
                 output,
@@ -257,7 +222,10 @@ pub fn run(args: ReplayArgs) -> Result<ReplaySummary, ReplayError> {
                 &header,
                 index,
                 &detection,
-                elapsed,
+                Timing {
+                    detect_ms,
+                    processing,
+                },
                 &mapper,
                 &topic.name,
             )?;
@@ -286,14 +254,21 @@ pub fn run(args: ReplayArgs) -> Result<ReplaySummary, ReplayError> {
     Ok(summary)
 }
 
+/// How long one frame took: detection alone (as `detect` reports it) and with conversion.
+#[derive(Clone, Copy)]
+struct Timing {
+    detect_ms: f64,
+    processing: Duration,
+}
+
 #[allow(clippy::too_many_arguments)]
 fn write_result(
     output: &mut Output,
     message: &BagMessage,
     header: &Header,
     index: u64,
-    detection: &detector::Detection,
-    elapsed: Duration,
+    detection: &Detection,
+    timing: Timing,
     mapper: &ScaledPixels,
     topic: &str,
 ) -> Result<(), ReplayError> {
@@ -306,11 +281,15 @@ fn write_result(
                     nanosec: header.stamp.nanosec,
                 },
                 frame_index: index,
-                image: topic,
-                width: detection.width,
-                height: detection.height,
-                fibers: &detection.fibers,
-                elapsed_ms: elapsed.as_secs_f64() * 1e3,
+                report: ImageReport {
+                    image: topic.to_string(),
+                    width: detection.width,
+                    height: detection.height,
+                    threshold: detection.threshold,
+                    fibers_dark: detection.fibers_dark,
+                    fibers: &detection.fibers,
+                    elapsed_ms: timing.detect_ms,
+                },
             };
             let line = serde_json::to_string(&record).map_err(|err| ReplayError::Output {
                 path: path.clone(),
@@ -329,7 +308,7 @@ fn write_result(
                 received: index + 1,
                 dropped: 0,
             };
-            let result = endpoints_message(detection, header, mapper, elapsed, counters);
+            let result = endpoints_message(detection, header, mapper, timing.processing, counters);
             let data = to_cdr_bytes(&result).map_err(|err| ReplayError::Output {
                 path: writer.path().to_path_buf(),
                 source: std::io::Error::other(err.to_string()),
