@@ -1,37 +1,28 @@
 //! `fiber-ends replay` end to end: every test bag (written by rosbags) gives the same fibers
-//! as the detector run on the bag's PNG frames; results bags read back with rosbags; damaged
+//! as `fiber-ends detect --json` on the bag's PNG frames; results bags read back with rosbags; damaged
 //! bags give clear errors and keep everything before the damage.
+
+mod support;
 
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use fiber_ends::detector::{detect, DetectorConfig, GrayImage};
+use fiber_ends::bag::ResultBagWriter;
 use serde_json::Value;
+use support::{repo_root, venv_python};
 
 /// Timing of the test bags, as tests/support/make_test_bags.py writes them.
 const START_NS: u64 = 1_765_000_000_000_000_000;
 const PERIOD_NS: u64 = 66_666_666;
 const LATENCY_NS: u64 = 4_000_000;
 
-fn repo_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
 fn testdata(name: &str) -> PathBuf {
     repo_root().join("testdata/bags").join(name)
 }
 
-fn venv_python() -> PathBuf {
-    let python = repo_root().join(".venv/bin/python");
-    assert!(
-        python.exists(),
-        "the Python test environment is missing: run `tests/support/setup_python_env.sh` first"
-    );
-    python
-}
-
+/// Runs tests/peers/read_results_bag.py (rosbags) on `bag` and returns what it printed.
 fn read_with_rosbags(bag: &Path) -> Value {
     let output = Command::new(venv_python())
         .arg(repo_root().join("tests/peers/read_results_bag.py"))
@@ -86,20 +77,29 @@ fn scratch_copy(tmp: &Path, name: &str) -> PathBuf {
     dir
 }
 
-/// What the detector finds in frame `index`'s PNG, as JSON like `detect --json` prints it.
-fn reference_fibers(index: usize) -> Value {
-    let path = testdata("frames").join(format!("frame_{index:02}.png"));
-    let gray = image::open(&path).unwrap().to_luma8();
-    let (width, height) = gray.dimensions();
-    let image = GrayImage::from_u8(width as usize, height as usize, gray.into_raw()).unwrap();
-    let detection = detect(&image, &DetectorConfig::default());
-    serde_json::to_value(&detection.fibers).unwrap()
+/// `fiber-ends detect --json` on the bag's PNG frames: one report per frame, in frame order.
+fn detect_json_of_the_frames(count: usize) -> Vec<Value> {
+    let frames: Vec<PathBuf> = (0..count)
+        .map(|i| testdata("frames").join(format!("frame_{i:02}.png")))
+        .collect();
+    let mut command = args!["detect", "--json"];
+    command.extend(frames.iter().map(std::ffi::OsString::from));
+    let output = fiber_ends(command);
+    assert!(output.status.success(), "{}", stderr(&output));
+    String::from_utf8(output.stdout)
+        .unwrap()
+        .lines()
+        .map(|line| serde_json::from_str(line).unwrap())
+        .collect()
 }
 
 /// Compares one JSONL record's fibers with the reference, fiber by fiber.
 fn assert_same_fibers(record: &Value, expected: &Value, context: &str) {
+    for field in ["width", "height", "threshold", "fibers_dark"] {
+        assert_eq!(record[field], expected[field], "{context}: {field}");
+    }
     let got = record["fibers"].as_array().unwrap();
-    let expected = expected.as_array().unwrap();
+    let expected = expected["fibers"].as_array().unwrap();
     assert_eq!(got.len(), expected.len(), "{context}: fiber count");
     for (got, expected) in got.iter().zip(expected) {
         assert_eq!(got["id"], expected["id"], "{context}");
@@ -126,6 +126,26 @@ fn assert_frame(record: &Value, bag_index: u64, topic: &str, bag_time_offset: u6
 }
 
 #[test]
+fn rosbags_reads_a_bag_of_a_standard_type_from_its_embedded_schema() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("notes");
+    let mut writer =
+        ResultBagWriter::create(&dir, "/notes", "std_msgs/msg/String", "string data\n").unwrap();
+    for (stamp, text) in [(100u64, "one"), (200, "two")] {
+        let data = fiber_ends::interfaces::cdr::to_cdr_bytes(&text.to_string()).unwrap();
+        writer.write(stamp, &data).unwrap();
+    }
+    writer.finish().unwrap();
+    let read = read_with_rosbags(&dir);
+    assert_eq!(read["connections"][0]["topic"], "/notes");
+    assert_eq!(read["connections"][0]["msgcount"], 2);
+    let messages = read["messages"].as_array().unwrap();
+    assert_eq!(messages.len(), 2);
+    assert_eq!(messages[0]["timestamp"], 100);
+    assert_eq!(messages[1]["message"]["data"], "two");
+}
+
+#[test]
 fn every_test_bag_replays_to_the_detections_of_its_frames() {
     let tmp = tempfile::tempdir().unwrap();
     let raw = "/camera/image_raw";
@@ -149,7 +169,8 @@ fn every_test_bag_replays_to_the_detections_of_its_frames() {
             &[5, 6, 5],
         ),
     ];
-    let references: Vec<Value> = (0..7).map(reference_fibers).collect();
+    let references = detect_json_of_the_frames(7);
+    assert_eq!(references.len(), 7);
     for (number, (bag, topic, expect_topic, frames)) in cases.iter().enumerate() {
         let out = tmp.path().join(format!("{number}.jsonl"));
         let mut command = args!["replay", &testdata(bag), "--out", &out];
@@ -181,7 +202,9 @@ fn every_test_bag_replays_to_the_detections_of_its_frames() {
         }
     }
     // The frames are not trivial: the reference finds fibers in every one.
-    assert!(references.iter().all(|r| !r.as_array().unwrap().is_empty()));
+    assert!(references
+        .iter()
+        .all(|r| !r["fibers"].as_array().unwrap().is_empty()));
 }
 
 #[test]
