@@ -78,11 +78,12 @@ fn scratch_copy(tmp: &Path, name: &str) -> PathBuf {
 }
 
 /// `fiber-ends detect --json` on the bag's PNG frames: one report per frame, in frame order.
-fn detect_json_of_the_frames(count: usize) -> Vec<Value> {
+fn detect_json_of_the_frames(count: usize, settings: &[&str]) -> Vec<Value> {
     let frames: Vec<PathBuf> = (0..count)
         .map(|i| testdata("frames").join(format!("frame_{i:02}.png")))
         .collect();
     let mut command = args!["detect", "--json"];
+    command.extend(settings.iter().map(std::ffi::OsString::from));
     command.extend(frames.iter().map(std::ffi::OsString::from));
     let output = fiber_ends(command);
     assert!(output.status.success(), "{}", stderr(&output));
@@ -169,7 +170,7 @@ fn every_test_bag_replays_to_the_detections_of_its_frames() {
             &[5, 6, 5],
         ),
     ];
-    let references = detect_json_of_the_frames(7);
+    let references = detect_json_of_the_frames(7, &[]);
     assert_eq!(references.len(), 7);
     for (number, (bag, topic, expect_topic, frames)) in cases.iter().enumerate() {
         let out = tmp.path().join(format!("{number}.jsonl"));
@@ -259,6 +260,37 @@ fn the_results_bag_reads_back_with_rosbags_and_matches_the_jsonl() {
     // Our own reader takes the results bag too.
     let ours = fiber_ends::bag::Bag::open(&bag).unwrap();
     assert_eq!(ours.topics()[0].message_count, records.len() as u64);
+}
+
+#[test]
+fn replay_takes_the_settings_detect_takes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tmp.path().join("detector.yaml");
+    fs::write(&config, "median_window: 15\nmin_major_axis_ratio: 0.5\n").unwrap();
+    let settings = ["--config", config.to_str().unwrap(), "--polarity", "dark"];
+    let references = detect_json_of_the_frames(5, &settings);
+    let out = tmp.path().join("configured.jsonl");
+    let mut command = args!["replay", &testdata("mono8_mcap"), "--out", &out];
+    command.extend(settings.iter().map(std::ffi::OsString::from));
+    let output = fiber_ends(command);
+    assert!(output.status.success(), "{}", stderr(&output));
+    for (index, (record, reference)) in read_jsonl(&out).iter().zip(&references).enumerate() {
+        assert_same_fibers(record, reference, &format!("configured frame {index}"));
+    }
+
+    fs::write(&config, "median_windw: 15\n").unwrap();
+    let output = fiber_ends(args![
+        "replay",
+        &testdata("mono8_mcap"),
+        "--config",
+        &config
+    ]);
+    assert!(!output.status.success());
+    let text = stderr(&output);
+    assert!(
+        text.contains("median_windw") && text.contains("detector.yaml"),
+        "{text}"
+    );
 }
 
 #[test]
