@@ -6,6 +6,7 @@
 pub mod calibrate;
 pub mod detect;
 pub mod evaluate;
+pub mod replay;
 pub mod settings;
 pub mod synth;
 
@@ -39,6 +40,8 @@ pub enum Command {
     Synth(synth::SynthArgs),
     /// Run the detector on synthetic images and score its ends against the ground truth.
     Evaluate(evaluate::EvaluateArgs),
+    /// Run the detector over every image of a rosbag2 recording, without a ROS graph.
+    Replay(replay::ReplayArgs),
 }
 
 /// A failure that stops a subcommand; printed as one line.
@@ -66,6 +69,9 @@ pub fn run(cli: Cli) -> ExitCode {
             .map_err(|e| CliError::Other(e.to_string())),
         Command::Synth(args) => args.run(),
         Command::Evaluate(args) => args.run(),
+        Command::Replay(args) => replay::run(args)
+            .map(|_| ExitCode::SUCCESS)
+            .map_err(|e| CliError::Other(format!("error: {e}"))),
     };
     match result {
         Ok(code) => code,
