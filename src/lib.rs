@@ -7,3 +7,6 @@
 pub mod calibration;
 pub mod cli;
 pub mod detector;
+pub mod interfaces;
+pub mod overlay;
+pub mod ros;
