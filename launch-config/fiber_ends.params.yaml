@@ -37,6 +37,20 @@
     calibration_file: ""
     # Named calibration within the file (e.g. a zoom setting); empty = the file's default.
     calibration_name: ""
+    # Whether /fiber_ends/set_calibration may fit and activate a calibration
+    # (start-up only). Off in production cells.
+    allow_calibration_updates: false
+    # Current XY-table position [x, y, z] in meters, as the table controller
+    # reports it; [] = the calibration's reference position (no compensation).
+    # Table coordinates of a pixel = the calibration's mapping minus
+    # (table_position - reference_table_position).
+    table_position: []
+    # geometry_msgs/PointStamped topic with the table position; its newest
+    # message overrides table_position. Empty = none (start-up only).
+    table_position_topic: ""
+    # SetCalibration / GetCalibration service names (start-up only).
+    set_calibration_service: /fiber_ends/set_calibration
+    get_calibration_service: /fiber_ends/get_calibration
     # Scale of the ends without a calibration, meters per pixel.
     meters_per_pixel: 1.0e-6
     # Larger images (width x height) are refused before anything is allocated.

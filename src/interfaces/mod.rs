@@ -15,7 +15,7 @@ pub use fiber_ends_msgs::{
     Fiber, FiberEndpoints, GetCalibrationRequest, GetCalibrationResponse, PixelToStageRequest,
     PixelToStageResponse, SetCalibrationRequest, SetCalibrationResponse,
 };
-pub use standard::{CompressedImage, Duration, Header, Image, Point, Time};
+pub use standard::{CompressedImage, Duration, Header, Image, Point, PointStamped, Time};
 
 /// A ROS 2 interface type name, as `package/kind/Name` (what `ros2 interface show` takes).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -108,3 +108,11 @@ pub struct CompressedImage {
     pub data: Vec<u8>,
 }
 ros_type!(CompressedImage, "sensor_msgs", "msg", "CompressedImage");
+
+/// `geometry_msgs/msg/PointStamped`: e.g. the XY table's position with the time it was read.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PointStamped {
+    pub header: Header,
+    pub point: Point,
+}
+ros_type!(PointStamped, "geometry_msgs", "msg", "PointStamped");

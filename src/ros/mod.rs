@@ -5,6 +5,8 @@
 //! (newest wins); [`node`] wires them to ros2-client.
 
 pub mod args;
+pub mod calibration;
+pub mod calibration_services;
 pub mod frames;
 pub mod logging;
 pub mod node;

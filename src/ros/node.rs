@@ -23,6 +23,7 @@ use crate::interfaces::{
 };
 
 use super::args::{self, ParamSource, RosArgs};
+use super::calibration::CalibrationState;
 use super::frames::{Frame, IncomingImage, LatestFrame};
 use super::logging::{Level, Logger};
 use super::params::{params_from_yaml, NodeSettings, START_UP_ONLY};
@@ -33,9 +34,9 @@ pub const NODE_NAME: &str = "fiber_ends";
 /// How often dropped frames are reported.
 const DROP_REPORT_INTERVAL: Duration = Duration::from_secs(5);
 
-type Shared<T> = Arc<Mutex<T>>;
+pub(super) type Shared<T> = Arc<Mutex<T>>;
 
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+pub(super) fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
@@ -51,9 +52,12 @@ pub fn run_detection(image: &GrayImage, config: &DetectorConfig) -> Result<Detec
     })
 }
 
-/// The pixel-to-stage mapping for the current settings. This is where a
-/// calibration plugs in; until then every mapping is pixel scaling.
-pub fn mapper_for(settings: &NodeSettings) -> Box<dyn PixelMapper> {
+/// The pixel-to-stage mapping for the current settings: the calibration in use, else pixel
+/// scaling in a frame that says so.
+pub fn mapper_for(settings: &NodeSettings, calibration: &CalibrationState) -> Box<dyn PixelMapper> {
+    if let Some(mapper) = calibration.mapper(&settings.output_frame, settings.table_position()) {
+        return Box::new(mapper);
+    }
     match ScaledPixels::new(settings.meters_per_pixel) {
         Ok(m) => Box::new(m),
         // with_param refuses such values; the default is the fallback of last resort.
@@ -123,11 +127,11 @@ fn env_localhost_only() -> bool {
         || std::env::var("ROS_LOCALHOST_ONLY").is_ok_and(|v| v.trim() == "1")
 }
 
-fn ros_name(full: &str) -> Result<Name, String> {
+pub(super) fn ros_name(full: &str) -> Result<Name, String> {
     Name::parse(full).map_err(|e| format!("invalid ROS name `{full}`: {e:?}"))
 }
 
-fn message_type(t: RosTypeName) -> MessageTypeName {
+pub(super) fn message_type(t: RosTypeName) -> MessageTypeName {
     MessageTypeName::new(t.package, t.name)
 }
 
@@ -188,6 +192,9 @@ struct Topics {
     endpoints: String,
     debug_image: String,
     pixel_to_stage: String,
+    set_calibration: String,
+    get_calibration: String,
+    table_position: String,
 }
 
 fn run_inner(argv: &[String]) -> Result<(), String> {
@@ -211,6 +218,13 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
         endpoints: remap(&settings.endpoints_topic),
         debug_image: remap(&settings.debug_image_topic),
         pixel_to_stage: remap(&settings.pixel_to_stage_service),
+        set_calibration: remap(&settings.set_calibration_service),
+        get_calibration: remap(&settings.get_calibration_service),
+        table_position: if settings.table_position_topic.is_empty() {
+            String::new()
+        } else {
+            remap(&settings.table_position_topic)
+        },
     };
 
     let domain_id = env_domain_id()?;
@@ -226,17 +240,26 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
         .map_err(|e| format!("cannot create the ROS context: {e:?}"))?;
 
     let shared: Shared<NodeSettings> = Arc::new(Mutex::new(settings.clone()));
+    let (loaded, load_result) =
+        CalibrationState::load(&settings.calibration_file, &settings.calibration_name);
+    let calibration: Shared<CalibrationState> = Arc::new(Mutex::new(loaded));
     let validate = {
-        let shared = shared.clone();
+        let (shared, calibration) = (shared.clone(), calibration.clone());
         move |name: &str, value: &ParameterValue| {
-            check_runtime_set(&lock(&shared), name, value).map(|_| ())
+            let next = check_runtime_set(&lock(&shared), name, value)?;
+            calibration_for(&lock(&calibration), &next, name).map(|_| ())
         }
     };
     let set_action = {
-        let shared = shared.clone();
+        let (shared, calibration) = (shared.clone(), calibration.clone());
         move |name: &str, value: &ParameterValue| {
             let mut current = lock(&shared);
-            *current = check_runtime_set(&current, name, value)?;
+            let next = check_runtime_set(&current, name, value)?;
+            let mut state = lock(&calibration);
+            if let Some(reloaded) = calibration_for(&state, &next, name)? {
+                *state = reloaded;
+            }
+            *current = next;
             Ok(())
         }
     };
@@ -267,13 +290,26 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
         .spawn(move || block_on(spinner.spin()))
         .map_err(|e| e.to_string())?;
 
-    if !settings.calibration_file.is_empty() {
-        log.error(&format!(
-            "calibration_file `{}` ignored: this build has no calibration support; ends are \
-             published in `{}` (pixels x meters_per_pixel)",
+    match &load_result {
+        Ok(message) => log.info(message),
+        Err(reason) => log.error(&format!(
+            "NO CALIBRATION: calibration_file `{}` refused: {reason}. Starting without a \
+             calibration: ends are published in `{}` (pixels x meters_per_pixel), never in \
+             table coordinates",
             settings.calibration_file,
             ScaledPixels::FRAME
-        ));
+        )),
+    }
+    if let Some((name, active)) = lock(&calibration).active() {
+        if !active.frames().contains(&settings.output_frame) {
+            log.error(&format!(
+                "output_frame `{}` is not a frame of calibration `{name}` ({}); ends are \
+                 published in `{}`",
+                settings.output_frame,
+                active.frames().join(", "),
+                active.table_frame()
+            ));
+        }
     }
 
     let slot = Arc::new(LatestFrame::new());
@@ -308,7 +344,18 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
         .create_publisher(&debug_topic, None)
         .map_err(|e| format!("publisher {}: {e:?}", topics.debug_image))?;
 
-    start_pixel_to_stage(&mut node, &topics, &shared, &log)?;
+    start_pixel_to_stage(&mut node, &topics, &shared, &calibration, &log)?;
+    super::calibration_services::start(
+        &mut node,
+        &super::calibration_services::Names {
+            set_calibration: &topics.set_calibration,
+            get_calibration: &topics.get_calibration,
+            table_position: &topics.table_position,
+        },
+        &shared,
+        &calibration,
+        &log,
+    )?;
 
     log.info(&format!(
         "{fqn} ready on domain {domain_id}{}: images {}{}, endpoints {}, service {}",
@@ -328,7 +375,14 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
     ));
 
     // The worker runs here; `node` stays alive with it.
-    detection_worker(&slot, &shared, &endpoints_pub, &debug_pub, &log);
+    detection_worker(
+        &slot,
+        &shared,
+        &calibration,
+        &endpoints_pub,
+        &debug_pub,
+        &log,
+    );
     drop(node);
     Ok(())
 }
@@ -345,10 +399,29 @@ fn check_runtime_set(
             "`{name}` is read at start-up only; restart the node to change it"
         ));
     }
-    if name == "calibration_file" && !next.calibration_file.is_empty() && next != *current {
-        return Err("this build has no calibration support: calibration_file cannot be set".into());
-    }
     Ok(next)
+}
+
+/// The calibration state a run-time set of `calibration_file` or `calibration_name` leads to
+/// (`None`: unchanged), or why the set is refused: a file that does not load or a name it does
+/// not have keeps the current calibration.
+fn calibration_for(
+    current: &CalibrationState,
+    next: &NodeSettings,
+    name: &str,
+) -> Result<Option<CalibrationState>, String> {
+    match name {
+        "calibration_file" => {
+            let (state, result) = current.reloaded(&next.calibration_file, &next.calibration_name);
+            result.map(|_| Some(state))
+        }
+        "calibration_name" => {
+            let mut state = current.clone();
+            state.select(&next.calibration_name)?;
+            Ok(Some(state))
+        }
+        _ => Ok(None),
+    }
 }
 
 fn image_qos() -> QosProfile {
@@ -430,6 +503,7 @@ fn start_pixel_to_stage(
     node: &mut Node,
     topics: &Topics,
     shared: &Shared<NodeSettings>,
+    calibration: &Shared<CalibrationState>,
     log: &Arc<Logger>,
 ) -> Result<(), String> {
     let qos = QosProfile::publisher_default()
@@ -446,13 +520,15 @@ fn start_pixel_to_stage(
             qos,
         )
         .map_err(|e| format!("service {}: {e:?}", topics.pixel_to_stage))?;
-    let (shared, log, name) = (shared.clone(), log.clone(), topics.pixel_to_stage.clone());
+    let (shared, calibration) = (shared.clone(), calibration.clone());
+    let (log, name) = (log.clone(), topics.pixel_to_stage.clone());
     std::thread::Builder::new()
         .name("pixel-to-stage".into())
         .spawn(move || loop {
             match block_on(server.async_receive_request()) {
                 Ok((id, request)) => {
-                    let mapper = mapper_for(&lock(&shared));
+                    let settings = lock(&shared).clone();
+                    let mapper = mapper_for(&settings, &lock(&calibration));
                     let response = pixel_to_stage(mapper.as_ref(), &request);
                     if !response.success {
                         log.warn(&format!("{name}: refused: {}", response.message));
@@ -494,6 +570,7 @@ fn debug_image(detection: &Detection, gray: &GrayImage, header: &Header) -> Imag
 fn detection_worker(
     slot: &LatestFrame,
     shared: &Shared<NodeSettings>,
+    calibration: &Shared<CalibrationState>,
     endpoints_pub: &Publisher<FiberEndpoints>,
     debug_pub: &Publisher<Image>,
     log: &Logger,
@@ -547,7 +624,7 @@ fn detection_worker(
                 continue;
             }
         };
-        let mapper = mapper_for(&settings);
+        let mapper = mapper_for(&settings, &lock(calibration));
         let message = endpoints_message(
             &detection,
             &header,
@@ -633,8 +710,8 @@ mod tests {
         .is_ok());
         assert!(check_runtime_set(
             &s,
-            "calibration_file",
-            &ParameterValue::String("c.yaml".into())
+            "allow_calibration_updates",
+            &ParameterValue::Boolean(true)
         )
         .is_err());
         assert!(

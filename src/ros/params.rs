@@ -38,6 +38,15 @@ pub struct NodeSettings {
     /// Images with more pixels are refused before anything is allocated.
     pub max_image_pixels: i64,
     pub pixel_to_stage_service: String,
+    /// Whether `set_calibration` may change the calibration (off in production cells).
+    pub allow_calibration_updates: bool,
+    /// Current XY-table position `[x, y, z]` meters; empty = the calibration's reference
+    /// position. A message on `table_position_topic` overrides it.
+    pub table_position: Vec<f64>,
+    /// `geometry_msgs/PointStamped` topic with the table position; empty = none.
+    pub table_position_topic: String,
+    pub set_calibration_service: String,
+    pub get_calibration_service: String,
 }
 
 impl Default for NodeSettings {
@@ -56,6 +65,11 @@ impl Default for NodeSettings {
             max_image_pixels: crate::interfaces::image_convert::ConvertLimits::DEFAULT_MAX_PIXELS
                 as i64,
             pixel_to_stage_service: "/fiber_ends/pixel_to_stage".into(),
+            allow_calibration_updates: false,
+            table_position: Vec::new(),
+            table_position_topic: String::new(),
+            set_calibration_service: "/fiber_ends/set_calibration".into(),
+            get_calibration_service: "/fiber_ends/get_calibration".into(),
         }
     }
 }
@@ -68,6 +82,10 @@ pub const START_UP_ONLY: &[&str] = &[
     "endpoints_topic",
     "debug_image_topic",
     "pixel_to_stage_service",
+    "allow_calibration_updates",
+    "table_position_topic",
+    "set_calibration_service",
+    "get_calibration_service",
 ];
 
 fn json_to_param(value: &Json) -> Option<ParameterValue> {
@@ -133,6 +151,14 @@ fn type_name(v: &ParameterValue) -> &'static str {
 }
 
 impl NodeSettings {
+    /// The `table_position` parameter as a position, `None` when empty.
+    pub fn table_position(&self) -> Option<[f64; 3]> {
+        match self.table_position.as_slice() {
+            [x, y, z] => Some([*x, *y, *z]),
+            _ => None,
+        }
+    }
+
     /// Every parameter with its current value, for declaration.
     pub fn parameters(&self) -> Vec<(String, ParameterValue)> {
         let mut out = Vec::new();
@@ -166,6 +192,23 @@ impl NodeSettings {
             (
                 "pixel_to_stage_service".into(),
                 s(&self.pixel_to_stage_service),
+            ),
+            (
+                "allow_calibration_updates".into(),
+                ParameterValue::Boolean(self.allow_calibration_updates),
+            ),
+            (
+                "table_position".into(),
+                ParameterValue::DoubleArray(self.table_position.clone()),
+            ),
+            ("table_position_topic".into(), s(&self.table_position_topic)),
+            (
+                "set_calibration_service".into(),
+                s(&self.set_calibration_service),
+            ),
+            (
+                "get_calibration_service".into(),
+                s(&self.get_calibration_service),
             ),
         ]);
         out
@@ -212,6 +255,33 @@ impl NodeSettings {
             "endpoints_topic" => next.endpoints_topic = topic(value)?,
             "debug_image_topic" => next.debug_image_topic = topic(value)?,
             "pixel_to_stage_service" => next.pixel_to_stage_service = topic(value)?,
+            "set_calibration_service" => next.set_calibration_service = topic(value)?,
+            "get_calibration_service" => next.get_calibration_service = topic(value)?,
+            "allow_calibration_updates" => next.allow_calibration_updates = want_bool(value)?,
+            "table_position_topic" => {
+                let t = want_string(value)?;
+                next.table_position_topic = if t.is_empty() { t } else { topic(value)? };
+            }
+            "table_position" => {
+                let values: Vec<f64> = match value {
+                    ParameterValue::DoubleArray(v) => v.clone(),
+                    ParameterValue::IntegerArray(v) => v.iter().map(|&i| i as f64).collect(),
+                    other => {
+                        return Err(format!(
+                            "`table_position` must be a double array [x, y, z], got {}",
+                            type_name(other)
+                        ))
+                    }
+                };
+                if !(values.is_empty() || values.len() == 3)
+                    || !values.iter().all(|v| v.is_finite())
+                {
+                    return Err(format!(
+                        "`table_position` must be [] or three finite numbers [x, y, z] (meters), got {values:?}"
+                    ));
+                }
+                next.table_position = values;
+            }
             "publish_debug_image" => next.publish_debug_image = want_bool(value)?,
             "output_frame" => {
                 let f = want_string(value)?;
@@ -387,6 +457,43 @@ mod tests {
     }
 
     #[test]
+    fn table_position_is_empty_or_three_finite_numbers() {
+        let s = NodeSettings::default();
+        assert_eq!(s.table_position(), None);
+        let t = s
+            .with_param(
+                "table_position",
+                &ParameterValue::DoubleArray(vec![0.01, -0.02, 0.0]),
+            )
+            .unwrap();
+        assert_eq!(t.table_position(), Some([0.01, -0.02, 0.0]));
+        let t = t
+            .with_param("table_position", &ParameterValue::IntegerArray(vec![]))
+            .unwrap();
+        assert_eq!(t.table_position(), None);
+        for bad in [
+            ParameterValue::DoubleArray(vec![1.0, 2.0]),
+            ParameterValue::DoubleArray(vec![1.0, f64::NAN, 0.0]),
+            ParameterValue::Double(1.0),
+        ] {
+            assert!(s.with_param("table_position", &bad).is_err(), "{bad:?}");
+        }
+        assert!(s
+            .with_param(
+                "table_position_topic",
+                &ParameterValue::String("/xy_table/position".into())
+            )
+            .is_ok());
+        assert!(s
+            .with_param(
+                "table_position_topic",
+                &ParameterValue::String("bad//name".into())
+            )
+            .is_err());
+        assert!(!s.allow_calibration_updates);
+    }
+
+    #[test]
     fn invalid_sets_are_refused_with_a_reason() {
         let s = NodeSettings::default();
         let refuse = |name: &str, v: ParameterValue| s.with_param(name, &v).unwrap_err();
@@ -481,6 +588,12 @@ mod shipped_config {
         let from_file = params_from_yaml(text, "/fiber_ends").unwrap();
         let mut defaults = NodeSettings::default().parameters();
         let mut got = from_file.clone();
+        // An empty YAML list has no element type; it reads as an integer array.
+        for (_, value) in &mut got {
+            if *value == ParameterValue::IntegerArray(vec![]) {
+                *value = ParameterValue::DoubleArray(vec![]);
+            }
+        }
         defaults.sort_by(|a, b| a.0.cmp(&b.0));
         got.sort_by(|a, b| a.0.cmp(&b.0));
         assert_eq!(got, defaults);
