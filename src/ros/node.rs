@@ -246,8 +246,9 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
     let validate = {
         let (shared, calibration) = (shared.clone(), calibration.clone());
         move |name: &str, value: &ParameterValue| {
-            let next = check_runtime_set(&lock(&shared), name, value)?;
-            calibration_for(&lock(&calibration), &next, name).map(|_| ())
+            let current = lock(&shared).clone();
+            let next = check_runtime_set(&current, name, value)?;
+            calibration_for(&lock(&calibration), &current, &next, name).map(|_| ())
         }
     };
     let set_action = {
@@ -256,7 +257,7 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
             let mut current = lock(&shared);
             let next = check_runtime_set(&current, name, value)?;
             let mut state = lock(&calibration);
-            if let Some(reloaded) = calibration_for(&state, &next, name)? {
+            if let Some(reloaded) = calibration_for(&state, &current, &next, name)? {
                 *state = reloaded;
             }
             *current = next;
@@ -404,12 +405,19 @@ fn check_runtime_set(
 
 /// The calibration state a run-time set of `calibration_file` or `calibration_name` leads to
 /// (`None`: unchanged), or why the set is refused: a file that does not load or a name it does
-/// not have keeps the current calibration.
+/// not have keeps the current calibration. Setting the value already in use changes nothing
+/// (the start-up declaration does this; a bad file at start-up is reported, not fatal).
 fn calibration_for(
     current: &CalibrationState,
+    settings: &NodeSettings,
     next: &NodeSettings,
     name: &str,
 ) -> Result<Option<CalibrationState>, String> {
+    let unchanged = next.calibration_file == settings.calibration_file
+        && next.calibration_name == settings.calibration_name;
+    if unchanged {
+        return Ok(None);
+    }
     match name {
         "calibration_file" => {
             let (state, result) = current.reloaded(&next.calibration_file, &next.calibration_name);
