@@ -328,7 +328,7 @@ fn a_broken_calibration_file_starts_the_node_without_calibration_and_says_so() {
     assert_eq!(event(&events, 1, "get")["success"], false);
     let log = node.log();
     assert!(
-        log.contains("NO CALIBRATION") && log.contains("outside the allowed"),
+        log.contains("CALIBRATION NOT LOADED") && log.contains("outside the allowed"),
         "{log}"
     );
 }

@@ -9,6 +9,7 @@ pub mod components;
 pub mod config;
 pub mod endpoints;
 pub mod fill_holes;
+pub mod graph;
 pub mod image;
 pub mod mask;
 pub mod pca;
@@ -18,8 +19,8 @@ pub mod thinning;
 pub mod threshold;
 pub mod types;
 
-pub use config::{DetectorConfig, Method, Polarity};
+pub use config::{DetectorConfig, GraphParams, Method, Polarity};
 pub use image::GrayImage;
 pub use mask::Mask;
 pub use pipeline::detect;
-pub use types::{BoundingBox, Detection, Fiber, FiberFlag};
+pub use types::{BoundingBox, Detection, Fiber, FiberFlag, FiberMeasurements, GraspPoint};

@@ -5,7 +5,7 @@
 //! (newest wins); [`node`] wires them to ros2-client.
 
 pub mod args;
-pub mod calibration;
+pub mod calibrated;
 pub mod calibration_services;
 pub mod frames;
 pub mod logging;

@@ -23,7 +23,7 @@ use crate::interfaces::{
 };
 
 use super::args::{self, ParamSource, RosArgs};
-use super::calibration::CalibrationState;
+use super::calibrated::{load_calibration, ActiveCalibration, CalibratedMapper};
 use super::frames::{Frame, IncomingImage, LatestFrame};
 use super::logging::{Level, Logger};
 use super::params::{params_from_yaml, NodeSettings, START_UP_ONLY};
@@ -52,13 +52,27 @@ pub fn run_detection(image: &GrayImage, config: &DetectorConfig) -> Result<Detec
     })
 }
 
-/// The pixel-to-stage mapping for the current settings: the calibration in use, else pixel
-/// scaling in a frame that says so.
-pub fn mapper_for(settings: &NodeSettings, calibration: &CalibrationState) -> Box<dyn PixelMapper> {
-    if let Some(mapper) = calibration.mapper(&settings.output_frame, settings.table_position()) {
-        return Box::new(mapper);
+/// What the node works with: its parameters and the calibration they select.
+#[derive(Clone, Debug, Default)]
+pub struct NodeState {
+    pub settings: NodeSettings,
+    pub calibration: Option<ActiveCalibration>,
+    /// The newest position from `table_position_topic`, with its stamp; overrides the
+    /// `table_position` parameter once one has arrived.
+    pub table_from_topic: Option<([f64; 3], crate::interfaces::Time)>,
+}
+
+/// The pixel-to-stage mapping for the current state: the calibration when one is
+/// loaded, else pixel scaling in `camera_pixels_scaled`.
+pub fn mapper_for(state: &NodeState) -> Box<dyn PixelMapper> {
+    if let Some(active) = &state.calibration {
+        let mut settings = state.settings.clone();
+        if let Some((position, _)) = state.table_from_topic {
+            settings.table_position = position.to_vec();
+        }
+        return Box::new(CalibratedMapper::new(active.clone(), &settings));
     }
-    match ScaledPixels::new(settings.meters_per_pixel) {
+    match ScaledPixels::new(state.settings.meters_per_pixel) {
         Ok(m) => Box::new(m),
         // with_param refuses such values; the default is the fallback of last resort.
         Err(_) => Box::new(
@@ -239,28 +253,34 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
     let context = Context::from_domain_participant(participant)
         .map_err(|e| format!("cannot create the ROS context: {e:?}"))?;
 
-    let shared: Shared<NodeSettings> = Arc::new(Mutex::new(settings.clone()));
-    let (loaded, load_result) =
-        CalibrationState::load(&settings.calibration_file, &settings.calibration_name);
-    let calibration: Shared<CalibrationState> = Arc::new(Mutex::new(loaded));
+    let calibration = match load_calibration(&settings) {
+        Ok(c) => c,
+        Err(e) => {
+            boot_log.error(&format!(
+                "CALIBRATION NOT LOADED: {e}. Running WITHOUT calibration: ends are published \
+                 in `{}` (pixels x meters_per_pixel), not in stage coordinates",
+                ScaledPixels::FRAME
+            ));
+            None
+        }
+    };
+    let state = NodeState {
+        settings: settings.clone(),
+        calibration,
+        table_from_topic: None,
+    };
+    let shared: Shared<NodeState> = Arc::new(Mutex::new(state.clone()));
     let validate = {
-        let (shared, calibration) = (shared.clone(), calibration.clone());
+        let shared = shared.clone();
         move |name: &str, value: &ParameterValue| {
-            let current = lock(&shared).clone();
-            let next = check_runtime_set(&current, name, value)?;
-            calibration_for(&lock(&calibration), &current, &next, name).map(|_| ())
+            check_runtime_set(&lock(&shared), name, value).map(|_| ())
         }
     };
     let set_action = {
-        let (shared, calibration) = (shared.clone(), calibration.clone());
+        let shared = shared.clone();
         move |name: &str, value: &ParameterValue| {
             let mut current = lock(&shared);
-            let next = check_runtime_set(&current, name, value)?;
-            let mut state = lock(&calibration);
-            if let Some(reloaded) = calibration_for(&state, &current, &next, name)? {
-                *state = reloaded;
-            }
-            *current = next;
+            *current = check_runtime_set(&current, name, value)?;
             Ok(())
         }
     };
@@ -291,26 +311,16 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
         .spawn(move || block_on(spinner.spin()))
         .map_err(|e| e.to_string())?;
 
-    match &load_result {
-        Ok(message) => log.info(message),
-        Err(reason) => log.error(&format!(
-            "NO CALIBRATION: calibration_file `{}` refused: {reason}. Starting without a \
-             calibration: ends are published in `{}` (pixels x meters_per_pixel), never in \
-             table coordinates",
-            settings.calibration_file,
+    match &state.calibration {
+        Some(active) => log.info(&format!(
+            "calibration `{}` from {}: ends in `{}`",
+            active.name, settings.calibration_file, settings.output_frame
+        )),
+        None => log.warn(&format!(
+            "no calibration: ends are pixels x {} m/px in frame `{}`",
+            settings.meters_per_pixel,
             ScaledPixels::FRAME
         )),
-    }
-    if let Some((name, active)) = lock(&calibration).active() {
-        if !active.frames().contains(&settings.output_frame) {
-            log.error(&format!(
-                "output_frame `{}` is not a frame of calibration `{name}` ({}); ends are \
-                 published in `{}`",
-                settings.output_frame,
-                active.frames().join(", "),
-                active.table_frame()
-            ));
-        }
     }
 
     let slot = Arc::new(LatestFrame::new());
@@ -345,7 +355,7 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
         .create_publisher(&debug_topic, None)
         .map_err(|e| format!("publisher {}: {e:?}", topics.debug_image))?;
 
-    start_pixel_to_stage(&mut node, &topics, &shared, &calibration, &log)?;
+    start_pixel_to_stage(&mut node, &topics, &shared, &log)?;
     super::calibration_services::start(
         &mut node,
         &super::calibration_services::Names {
@@ -354,7 +364,6 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
             table_position: &topics.table_position,
         },
         &shared,
-        &calibration,
         &log,
     )?;
 
@@ -376,60 +385,41 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
     ));
 
     // The worker runs here; `node` stays alive with it.
-    detection_worker(
-        &slot,
-        &shared,
-        &calibration,
-        &endpoints_pub,
-        &debug_pub,
-        &log,
-    );
+    detection_worker(&slot, &shared, &endpoints_pub, &debug_pub, &log);
     drop(node);
     Ok(())
 }
 
-/// A run-time parameter set: start-up-only parameters may not change.
+/// A run-time parameter set: start-up-only parameters may not change, and a
+/// change of calibration file, name or output frame must load, or it is refused
+/// and the active calibration kept.
 fn check_runtime_set(
-    current: &NodeSettings,
+    current: &NodeState,
     name: &str,
     value: &ParameterValue,
-) -> Result<NodeSettings, String> {
-    let next = current.with_param(name, value)?;
-    if START_UP_ONLY.contains(&name) && next != *current {
+) -> Result<NodeState, String> {
+    let settings = current.settings.with_param(name, value)?;
+    if settings == current.settings {
+        return Ok(current.clone());
+    }
+    if START_UP_ONLY.contains(&name) {
         return Err(format!(
             "`{name}` is read at start-up only; restart the node to change it"
         ));
     }
-    Ok(next)
-}
-
-/// The calibration state a run-time set of `calibration_file` or `calibration_name` leads to
-/// (`None`: unchanged), or why the set is refused: a file that does not load or a name it does
-/// not have keeps the current calibration. Setting the value already in use changes nothing
-/// (the start-up declaration does this; a bad file at start-up is reported, not fatal).
-fn calibration_for(
-    current: &CalibrationState,
-    settings: &NodeSettings,
-    next: &NodeSettings,
-    name: &str,
-) -> Result<Option<CalibrationState>, String> {
-    let unchanged = next.calibration_file == settings.calibration_file
-        && next.calibration_name == settings.calibration_name;
-    if unchanged {
-        return Ok(None);
-    }
-    match name {
-        "calibration_file" => {
-            let (state, result) = current.reloaded(&next.calibration_file, &next.calibration_name);
-            result.map(|_| Some(state))
-        }
-        "calibration_name" => {
-            let mut state = current.clone();
-            state.select(&next.calibration_name)?;
-            Ok(Some(state))
-        }
-        _ => Ok(None),
-    }
+    let calibration = if matches!(
+        name,
+        "calibration_file" | "calibration_name" | "output_frame"
+    ) {
+        load_calibration(&settings)?
+    } else {
+        current.calibration.clone()
+    };
+    Ok(NodeState {
+        settings,
+        calibration,
+        ..current.clone()
+    })
 }
 
 fn image_qos() -> QosProfile {
@@ -510,8 +500,7 @@ fn start_image_subscriptions(
 fn start_pixel_to_stage(
     node: &mut Node,
     topics: &Topics,
-    shared: &Shared<NodeSettings>,
-    calibration: &Shared<CalibrationState>,
+    shared: &Shared<NodeState>,
     log: &Arc<Logger>,
 ) -> Result<(), String> {
     let qos = QosProfile::publisher_default()
@@ -528,15 +517,13 @@ fn start_pixel_to_stage(
             qos,
         )
         .map_err(|e| format!("service {}: {e:?}", topics.pixel_to_stage))?;
-    let (shared, calibration) = (shared.clone(), calibration.clone());
-    let (log, name) = (log.clone(), topics.pixel_to_stage.clone());
+    let (shared, log, name) = (shared.clone(), log.clone(), topics.pixel_to_stage.clone());
     std::thread::Builder::new()
         .name("pixel-to-stage".into())
         .spawn(move || loop {
             match block_on(server.async_receive_request()) {
                 Ok((id, request)) => {
-                    let settings = lock(&shared).clone();
-                    let mapper = mapper_for(&settings, &lock(&calibration));
+                    let mapper = mapper_for(&lock(&shared));
                     let response = pixel_to_stage(mapper.as_ref(), &request);
                     if !response.success {
                         log.warn(&format!("{name}: refused: {}", response.message));
@@ -562,8 +549,13 @@ fn describe(header: &Header) -> String {
     )
 }
 
-fn debug_image(detection: &Detection, gray: &GrayImage, header: &Header) -> Image {
-    let rgb = crate::overlay::draw(detection, gray);
+fn debug_image(detection: &Detection, gray: &GrayImage, header: &Header, scale: f64) -> Image {
+    let mut rgb = crate::overlay::draw(detection, gray);
+    if scale < 1.0 {
+        let w = ((rgb.width() as f64 * scale).round() as u32).max(1);
+        let h = ((rgb.height() as f64 * scale).round() as u32).max(1);
+        rgb = image::imageops::resize(&rgb, w, h, image::imageops::FilterType::Triangle);
+    }
     Image {
         header: header.clone(),
         height: rgb.height(),
@@ -577,8 +569,7 @@ fn debug_image(detection: &Detection, gray: &GrayImage, header: &Header) -> Imag
 
 fn detection_worker(
     slot: &LatestFrame,
-    shared: &Shared<NodeSettings>,
-    calibration: &Shared<CalibrationState>,
+    shared: &Shared<NodeState>,
     endpoints_pub: &Publisher<FiberEndpoints>,
     debug_pub: &Publisher<Image>,
     log: &Logger,
@@ -605,7 +596,8 @@ fn detection_worker(
             }
             continue;
         };
-        let settings = lock(shared).clone();
+        let state = lock(shared).clone();
+        let settings = &state.settings;
         let started = Instant::now();
         let limits = ConvertLimits {
             max_pixels: u64::try_from(settings.max_image_pixels).unwrap_or(0),
@@ -632,7 +624,7 @@ fn detection_worker(
                 continue;
             }
         };
-        let mapper = mapper_for(&settings, &lock(calibration));
+        let mapper = mapper_for(&state);
         let message = endpoints_message(
             &detection,
             &header,
@@ -647,7 +639,12 @@ fn detection_worker(
             log.error(&format!("cannot publish endpoints: {e:?}"));
         }
         if settings.publish_debug_image {
-            if let Err(e) = debug_pub.publish(debug_image(&detection, &gray, &header)) {
+            if let Err(e) = debug_pub.publish(debug_image(
+                &detection,
+                &gray,
+                &header,
+                settings.debug_image_scale,
+            )) {
                 log.warn(&format!("debug image not published: {e:?}"));
             }
         }
@@ -705,7 +702,7 @@ mod tests {
 
     #[test]
     fn start_up_only_parameters_are_refused_at_run_time() {
-        let s = NodeSettings::default();
+        let s = NodeState::default();
         let e =
             check_runtime_set(&s, "image_topic", &ParameterValue::String("/x".into())).unwrap_err();
         assert!(e.contains("start-up"));
@@ -713,17 +710,68 @@ mod tests {
         assert!(check_runtime_set(
             &s,
             "image_topic",
-            &ParameterValue::String(s.image_topic.clone())
+            &ParameterValue::String(s.settings.image_topic.clone())
         )
         .is_ok());
         assert!(check_runtime_set(
             &s,
-            "allow_calibration_updates",
-            &ParameterValue::Boolean(true)
+            "calibration_file",
+            &ParameterValue::String("c.yaml".into())
         )
         .is_err());
         assert!(
             check_runtime_set(&s, "detector.median_window", &ParameterValue::Integer(5)).is_ok()
         );
+    }
+
+    #[test]
+    fn calibration_changes_load_or_are_refused_keeping_the_active_one() {
+        let example = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/launch-config/calibration.example.yaml"
+        );
+        let s = NodeState::default();
+        let with = check_runtime_set(
+            &s,
+            "calibration_file",
+            &ParameterValue::String(example.into()),
+        )
+        .unwrap();
+        assert_eq!(with.calibration.as_ref().unwrap().name, "zoom_1x");
+        assert_eq!(mapper_for(&with).output_frame(), "xy_table");
+        let e = check_runtime_set(
+            &with,
+            "calibration_name",
+            &ParameterValue::String("zoom_99x".into()),
+        )
+        .unwrap_err();
+        assert!(e.contains("zoom_99x"), "{e}");
+        let zoom3 = check_runtime_set(
+            &with,
+            "calibration_name",
+            &ParameterValue::String("zoom_3x".into()),
+        )
+        .unwrap();
+        assert_eq!(mapper_for(&zoom3).calibration_name(), "zoom_3x");
+        let to_gripper = check_runtime_set(
+            &with,
+            "output_frame",
+            &ParameterValue::String("gripper_1".into()),
+        )
+        .unwrap();
+        assert_eq!(mapper_for(&to_gripper).output_frame(), "gripper_1");
+        assert!(check_runtime_set(
+            &with,
+            "output_frame",
+            &ParameterValue::String("nowhere".into())
+        )
+        .is_err());
+        let none = check_runtime_set(
+            &with,
+            "calibration_file",
+            &ParameterValue::String(String::new()),
+        )
+        .unwrap();
+        assert_eq!(mapper_for(&none).output_frame(), ScaledPixels::FRAME);
     }
 }

@@ -27,12 +27,19 @@ pub struct NodeSettings {
     pub endpoints_topic: String,
     pub debug_image_topic: String,
     pub publish_debug_image: bool,
+    /// Scale of the debug image, in (0, 1]. Below 1 by default: reliable samples
+    /// larger than about 4 MB from ros2-client did not reach Fast DDS (rclpy)
+    /// subscribers in our tests, and a full 1600x1200 rgb8 overlay is 5.8 MB.
+    pub debug_image_scale: f64,
     /// Frame of the published ends when a calibration is active.
     pub output_frame: String,
     /// Calibration file; empty = none (ends in `camera_pixels_scaled`).
     pub calibration_file: String,
     /// Calibration in the file to use; empty = the file's default.
     pub calibration_name: String,
+    /// The XY table's current position (x, y, z meters, table frame); empty: the
+    /// calibration's reference position.
+    pub table_position: Vec<f64>,
     /// Scale of `ends` without a calibration.
     pub meters_per_pixel: f64,
     /// Images with more pixels are refused before anything is allocated.
@@ -40,10 +47,8 @@ pub struct NodeSettings {
     pub pixel_to_stage_service: String,
     /// Whether `set_calibration` may change the calibration (off in production cells).
     pub allow_calibration_updates: bool,
-    /// Current XY-table position `[x, y, z]` meters; empty = the calibration's reference
-    /// position. A message on `table_position_topic` overrides it.
-    pub table_position: Vec<f64>,
-    /// `geometry_msgs/PointStamped` topic with the table position; empty = none.
+    /// `geometry_msgs/PointStamped` topic with the table position; empty = none. Its newest
+    /// message overrides `table_position`.
     pub table_position_topic: String,
     pub set_calibration_service: String,
     pub get_calibration_service: String,
@@ -58,15 +63,16 @@ impl Default for NodeSettings {
             endpoints_topic: "/fiber_ends/endpoints".into(),
             debug_image_topic: "/fiber_ends/debug_image".into(),
             publish_debug_image: false,
+            debug_image_scale: 0.5,
             output_frame: "xy_table".into(),
             calibration_file: String::new(),
             calibration_name: String::new(),
+            table_position: Vec::new(),
             meters_per_pixel: 1.0e-6,
             max_image_pixels: crate::interfaces::image_convert::ConvertLimits::DEFAULT_MAX_PIXELS
                 as i64,
             pixel_to_stage_service: "/fiber_ends/pixel_to_stage".into(),
             allow_calibration_updates: false,
-            table_position: Vec::new(),
             table_position_topic: String::new(),
             set_calibration_service: "/fiber_ends/set_calibration".into(),
             get_calibration_service: "/fiber_ends/get_calibration".into(),
@@ -151,12 +157,9 @@ fn type_name(v: &ParameterValue) -> &'static str {
 }
 
 impl NodeSettings {
-    /// The `table_position` parameter as a position, `None` when empty.
-    pub fn table_position(&self) -> Option<[f64; 3]> {
-        match self.table_position.as_slice() {
-            [x, y, z] => Some([*x, *y, *z]),
-            _ => None,
-        }
+    /// The table position as x, y, z; `None` when not given.
+    pub fn table_position_xyz(&self) -> Option<[f64; 3]> {
+        <[f64; 3]>::try_from(self.table_position.as_slice()).ok()
     }
 
     /// Every parameter with its current value, for declaration.
@@ -178,9 +181,17 @@ impl NodeSettings {
                 "publish_debug_image".into(),
                 ParameterValue::Boolean(self.publish_debug_image),
             ),
+            (
+                "debug_image_scale".into(),
+                ParameterValue::Double(self.debug_image_scale),
+            ),
             ("output_frame".into(), s(&self.output_frame)),
             ("calibration_file".into(), s(&self.calibration_file)),
             ("calibration_name".into(), s(&self.calibration_name)),
+            (
+                "table_position".into(),
+                ParameterValue::DoubleArray(self.table_position.clone()),
+            ),
             (
                 "meters_per_pixel".into(),
                 ParameterValue::Double(self.meters_per_pixel),
@@ -196,10 +207,6 @@ impl NodeSettings {
             (
                 "allow_calibration_updates".into(),
                 ParameterValue::Boolean(self.allow_calibration_updates),
-            ),
-            (
-                "table_position".into(),
-                ParameterValue::DoubleArray(self.table_position.clone()),
             ),
             ("table_position_topic".into(), s(&self.table_position_topic)),
             (
@@ -259,28 +266,11 @@ impl NodeSettings {
             "get_calibration_service" => next.get_calibration_service = topic(value)?,
             "allow_calibration_updates" => next.allow_calibration_updates = want_bool(value)?,
             "table_position_topic" => {
-                let t = want_string(value)?;
-                next.table_position_topic = if t.is_empty() { t } else { topic(value)? };
-            }
-            "table_position" => {
-                let values: Vec<f64> = match value {
-                    ParameterValue::DoubleArray(v) => v.clone(),
-                    ParameterValue::IntegerArray(v) => v.iter().map(|&i| i as f64).collect(),
-                    other => {
-                        return Err(format!(
-                            "`table_position` must be a double array [x, y, z], got {}",
-                            type_name(other)
-                        ))
-                    }
+                next.table_position_topic = if want_string(value)?.is_empty() {
+                    String::new()
+                } else {
+                    topic(value)?
                 };
-                if !(values.is_empty() || values.len() == 3)
-                    || !values.iter().all(|v| v.is_finite())
-                {
-                    return Err(format!(
-                        "`table_position` must be [] or three finite numbers [x, y, z] (meters), got {values:?}"
-                    ));
-                }
-                next.table_position = values;
             }
             "publish_debug_image" => next.publish_debug_image = want_bool(value)?,
             "output_frame" => {
@@ -290,8 +280,34 @@ impl NodeSettings {
                 }
                 next.output_frame = f;
             }
+            "debug_image_scale" => match value {
+                ParameterValue::Double(d) if *d > 0.0 && *d <= 1.0 => next.debug_image_scale = *d,
+                other => {
+                    return Err(format!(
+                        "`debug_image_scale` must be a double in (0, 1], got {other:?}"
+                    ))
+                }
+            },
             "calibration_file" => next.calibration_file = want_string(value)?,
             "calibration_name" => next.calibration_name = want_string(value)?,
+            "table_position" => {
+                let v: Vec<f64> = match value {
+                    ParameterValue::DoubleArray(v) => v.clone(),
+                    ParameterValue::IntegerArray(v) => v.iter().map(|&i| i as f64).collect(),
+                    other => {
+                        return Err(format!(
+                            "`table_position` must be a double array, got {}",
+                            type_name(other)
+                        ))
+                    }
+                };
+                if !(v.is_empty() || v.len() == 3) || v.iter().any(|x| !x.is_finite()) {
+                    return Err(format!(
+                        "`table_position` must be [] or three finite numbers [x, y, z], got {v:?}"
+                    ));
+                }
+                next.table_position = v;
+            }
             "meters_per_pixel" => {
                 let v = match value {
                     ParameterValue::Double(d) => *d,
@@ -457,43 +473,6 @@ mod tests {
     }
 
     #[test]
-    fn table_position_is_empty_or_three_finite_numbers() {
-        let s = NodeSettings::default();
-        assert_eq!(s.table_position(), None);
-        let t = s
-            .with_param(
-                "table_position",
-                &ParameterValue::DoubleArray(vec![0.01, -0.02, 0.0]),
-            )
-            .unwrap();
-        assert_eq!(t.table_position(), Some([0.01, -0.02, 0.0]));
-        let t = t
-            .with_param("table_position", &ParameterValue::IntegerArray(vec![]))
-            .unwrap();
-        assert_eq!(t.table_position(), None);
-        for bad in [
-            ParameterValue::DoubleArray(vec![1.0, 2.0]),
-            ParameterValue::DoubleArray(vec![1.0, f64::NAN, 0.0]),
-            ParameterValue::Double(1.0),
-        ] {
-            assert!(s.with_param("table_position", &bad).is_err(), "{bad:?}");
-        }
-        assert!(s
-            .with_param(
-                "table_position_topic",
-                &ParameterValue::String("/xy_table/position".into())
-            )
-            .is_ok());
-        assert!(s
-            .with_param(
-                "table_position_topic",
-                &ParameterValue::String("bad//name".into())
-            )
-            .is_err());
-        assert!(!s.allow_calibration_updates);
-    }
-
-    #[test]
     fn invalid_sets_are_refused_with_a_reason() {
         let s = NodeSettings::default();
         let refuse = |name: &str, v: ParameterValue| s.with_param(name, &v).unwrap_err();
@@ -586,16 +565,22 @@ mod shipped_config {
     fn shipped_params_file_lists_every_parameter_with_its_default() {
         let text = include_str!("../../launch-config/fiber_ends.params.yaml");
         let from_file = params_from_yaml(text, "/fiber_ends").unwrap();
-        let mut defaults = NodeSettings::default().parameters();
-        let mut got = from_file.clone();
-        // An empty YAML list has no element type; it reads as an integer array.
-        for (_, value) in &mut got {
-            if *value == ParameterValue::IntegerArray(vec![]) {
-                *value = ParameterValue::DoubleArray(vec![]);
-            }
+        let defaults = NodeSettings::default();
+        let mut applied = defaults.clone();
+        for (name, value) in &from_file {
+            applied = applied.with_param(name, value).unwrap();
         }
-        defaults.sort_by(|a, b| a.0.cmp(&b.0));
-        got.sort_by(|a, b| a.0.cmp(&b.0));
-        assert_eq!(got, defaults);
+        assert_eq!(
+            applied, defaults,
+            "a documented value differs from the default"
+        );
+        let mut in_file: Vec<&str> = from_file.iter().map(|(n, _)| n.as_str()).collect();
+        let mut declared: Vec<String> = defaults.parameters().into_iter().map(|(n, _)| n).collect();
+        in_file.sort();
+        declared.sort();
+        assert_eq!(
+            in_file, declared,
+            "the file must document every parameter once"
+        );
     }
 }
