@@ -46,6 +46,15 @@
     # The XY table's current position [x, y, z] in meters (table frame); [] = the
     # calibration's reference position. Published ends follow the table's moves.
     table_position: []
+    # geometry_msgs/PointStamped topic with the table position; its newest
+    # message overrides table_position. Empty = none (start-up only).
+    table_position_topic: ""
+    # Whether /fiber_ends/set_calibration may fit and activate a calibration
+    # (start-up only). Off in production cells.
+    allow_calibration_updates: false
+    # SetCalibration / GetCalibration service names (start-up only).
+    set_calibration_service: /fiber_ends/set_calibration
+    get_calibration_service: /fiber_ends/get_calibration
     # Scale of the ends without a calibration, meters per pixel.
     meters_per_pixel: 1.0e-6
     # Larger images (width x height) are refused before anything is allocated.

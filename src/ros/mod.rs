@@ -6,6 +6,7 @@
 
 pub mod args;
 pub mod calibrated;
+pub mod calibration_services;
 pub mod frames;
 pub mod logging;
 pub mod node;

@@ -34,9 +34,9 @@ pub const NODE_NAME: &str = "fiber_ends";
 /// How often dropped frames are reported.
 const DROP_REPORT_INTERVAL: Duration = Duration::from_secs(5);
 
-type Shared<T> = Arc<Mutex<T>>;
+pub(super) type Shared<T> = Arc<Mutex<T>>;
 
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+pub(super) fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
@@ -57,13 +57,20 @@ pub fn run_detection(image: &GrayImage, config: &DetectorConfig) -> Result<Detec
 pub struct NodeState {
     pub settings: NodeSettings,
     pub calibration: Option<ActiveCalibration>,
+    /// The newest position from `table_position_topic`, with its stamp; overrides the
+    /// `table_position` parameter once one has arrived.
+    pub table_from_topic: Option<([f64; 3], crate::interfaces::Time)>,
 }
 
 /// The pixel-to-stage mapping for the current state: the calibration when one is
 /// loaded, else pixel scaling in `camera_pixels_scaled`.
 pub fn mapper_for(state: &NodeState) -> Box<dyn PixelMapper> {
     if let Some(active) = &state.calibration {
-        return Box::new(CalibratedMapper::new(active.clone(), &state.settings));
+        let mut settings = state.settings.clone();
+        if let Some((position, _)) = state.table_from_topic {
+            settings.table_position = position.to_vec();
+        }
+        return Box::new(CalibratedMapper::new(active.clone(), &settings));
     }
     match ScaledPixels::new(state.settings.meters_per_pixel) {
         Ok(m) => Box::new(m),
@@ -134,11 +141,11 @@ fn env_localhost_only() -> bool {
         || std::env::var("ROS_LOCALHOST_ONLY").is_ok_and(|v| v.trim() == "1")
 }
 
-fn ros_name(full: &str) -> Result<Name, String> {
+pub(super) fn ros_name(full: &str) -> Result<Name, String> {
     Name::parse(full).map_err(|e| format!("invalid ROS name `{full}`: {e:?}"))
 }
 
-fn message_type(t: RosTypeName) -> MessageTypeName {
+pub(super) fn message_type(t: RosTypeName) -> MessageTypeName {
     MessageTypeName::new(t.package, t.name)
 }
 
@@ -199,6 +206,9 @@ struct Topics {
     endpoints: String,
     debug_image: String,
     pixel_to_stage: String,
+    set_calibration: String,
+    get_calibration: String,
+    table_position: String,
 }
 
 fn run_inner(argv: &[String]) -> Result<(), String> {
@@ -222,6 +232,13 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
         endpoints: remap(&settings.endpoints_topic),
         debug_image: remap(&settings.debug_image_topic),
         pixel_to_stage: remap(&settings.pixel_to_stage_service),
+        set_calibration: remap(&settings.set_calibration_service),
+        get_calibration: remap(&settings.get_calibration_service),
+        table_position: if settings.table_position_topic.is_empty() {
+            String::new()
+        } else {
+            remap(&settings.table_position_topic)
+        },
     };
 
     let domain_id = env_domain_id()?;
@@ -250,6 +267,7 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
     let state = NodeState {
         settings: settings.clone(),
         calibration,
+        table_from_topic: None,
     };
     let shared: Shared<NodeState> = Arc::new(Mutex::new(state.clone()));
     let validate = {
@@ -338,6 +356,16 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
         .map_err(|e| format!("publisher {}: {e:?}", topics.debug_image))?;
 
     start_pixel_to_stage(&mut node, &topics, &shared, &log)?;
+    super::calibration_services::start(
+        &mut node,
+        &super::calibration_services::Names {
+            set_calibration: &topics.set_calibration,
+            get_calibration: &topics.get_calibration,
+            table_position: &topics.table_position,
+        },
+        &shared,
+        &log,
+    )?;
 
     log.info(&format!(
         "{fqn} ready on domain {domain_id}{}: images {}{}, endpoints {}, service {}",
@@ -390,6 +418,7 @@ fn check_runtime_set(
     Ok(NodeState {
         settings,
         calibration,
+        ..current.clone()
     })
 }
 

@@ -45,6 +45,13 @@ pub struct NodeSettings {
     /// Images with more pixels are refused before anything is allocated.
     pub max_image_pixels: i64,
     pub pixel_to_stage_service: String,
+    /// Whether `set_calibration` may change the calibration (off in production cells).
+    pub allow_calibration_updates: bool,
+    /// `geometry_msgs/PointStamped` topic with the table position; empty = none. Its newest
+    /// message overrides `table_position`.
+    pub table_position_topic: String,
+    pub set_calibration_service: String,
+    pub get_calibration_service: String,
 }
 
 impl Default for NodeSettings {
@@ -65,6 +72,10 @@ impl Default for NodeSettings {
             max_image_pixels: crate::interfaces::image_convert::ConvertLimits::DEFAULT_MAX_PIXELS
                 as i64,
             pixel_to_stage_service: "/fiber_ends/pixel_to_stage".into(),
+            allow_calibration_updates: false,
+            table_position_topic: String::new(),
+            set_calibration_service: "/fiber_ends/set_calibration".into(),
+            get_calibration_service: "/fiber_ends/get_calibration".into(),
         }
     }
 }
@@ -77,6 +88,10 @@ pub const START_UP_ONLY: &[&str] = &[
     "endpoints_topic",
     "debug_image_topic",
     "pixel_to_stage_service",
+    "allow_calibration_updates",
+    "table_position_topic",
+    "set_calibration_service",
+    "get_calibration_service",
 ];
 
 fn json_to_param(value: &Json) -> Option<ParameterValue> {
@@ -189,6 +204,19 @@ impl NodeSettings {
                 "pixel_to_stage_service".into(),
                 s(&self.pixel_to_stage_service),
             ),
+            (
+                "allow_calibration_updates".into(),
+                ParameterValue::Boolean(self.allow_calibration_updates),
+            ),
+            ("table_position_topic".into(), s(&self.table_position_topic)),
+            (
+                "set_calibration_service".into(),
+                s(&self.set_calibration_service),
+            ),
+            (
+                "get_calibration_service".into(),
+                s(&self.get_calibration_service),
+            ),
         ]);
         out
     }
@@ -234,6 +262,16 @@ impl NodeSettings {
             "endpoints_topic" => next.endpoints_topic = topic(value)?,
             "debug_image_topic" => next.debug_image_topic = topic(value)?,
             "pixel_to_stage_service" => next.pixel_to_stage_service = topic(value)?,
+            "set_calibration_service" => next.set_calibration_service = topic(value)?,
+            "get_calibration_service" => next.get_calibration_service = topic(value)?,
+            "allow_calibration_updates" => next.allow_calibration_updates = want_bool(value)?,
+            "table_position_topic" => {
+                next.table_position_topic = if want_string(value)?.is_empty() {
+                    String::new()
+                } else {
+                    topic(value)?
+                };
+            }
             "publish_debug_image" => next.publish_debug_image = want_bool(value)?,
             "output_frame" => {
                 let f = want_string(value)?;
