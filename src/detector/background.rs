@@ -33,6 +33,8 @@
 //! the output is the middle of that bin, so it differs from the exact median
 //! by at most half a bin width: 8 levels of 65535 for full-range data.
 
+use std::ops::{Add, Sub};
+
 use super::GrayImage;
 
 /// Median-filters `image` with a `window x window` square; see the module
@@ -49,7 +51,7 @@ use super::GrayImage;
 /// assert_eq!(pixels, vec![10, 30, 30]);
 /// ```
 pub fn median_filter(image: &GrayImage, window: usize) -> GrayImage {
-    if window <= 1 {
+    if window <= 1 || image.width() == 0 || image.height() == 0 {
         return image.clone();
     }
     match image {
@@ -92,7 +94,7 @@ pub fn median_filter(image: &GrayImage, window: usize) -> GrayImage {
 
 /// Divides `image` by its `background` estimate and scales the quotient by
 /// the background's mean, the usual flat-field formula
-/// `out = image * mean(background) / background`, rounded and clamped to the
+/// `out = image * mean(background) / background`, rounded half up and clamped to the
 /// sample range. Where the background is uniform nothing changes; where the
 /// lighting falls off the image is brightened in proportion, so the
 /// background becomes flat and one global threshold separates the fibers.
@@ -127,7 +129,7 @@ pub fn flat_field(image: &GrayImage, background: &GrayImage) -> Result<GrayImage
         ) => Ok(GrayImage::U8 {
             width: *width,
             height: *height,
-            pixels: divide(pixels, bg, f64::from(u8::MAX))
+            pixels: divide(pixels, bg, u32::from(u8::MAX))
                 .map(|v| v as u8)
                 .collect(),
         }),
@@ -141,7 +143,7 @@ pub fn flat_field(image: &GrayImage, background: &GrayImage) -> Result<GrayImage
         ) => Ok(GrayImage::U16 {
             width: *width,
             height: *height,
-            pixels: divide(pixels, bg, f64::from(u16::MAX))
+            pixels: divide(pixels, bg, u32::from(u16::MAX))
                 .map(|v| v as u16)
                 .collect(),
         }),
@@ -185,8 +187,8 @@ fn describe(image: &GrayImage) -> String {
 fn divide<'a, T: Copy + Into<f64>>(
     pixels: &'a [T],
     background: &'a [T],
-    max: f64,
-) -> impl Iterator<Item = f64> + 'a {
+    max: u32,
+) -> impl Iterator<Item = u32> + 'a {
     let mean = if background.is_empty() {
         0.0
     } else {
@@ -194,7 +196,9 @@ fn divide<'a, T: Copy + Into<f64>>(
     };
     pixels.iter().zip(background).map(move |(&v, &b)| {
         let b: f64 = b.into();
-        (v.into() * mean / b.max(1.0)).round().clamp(0.0, max)
+        // Truncating q + 0.5 rounds half up for q >= 0 (the cast saturates),
+        // without the libm call round() becomes on baseline x86-64.
+        ((v.into() * mean / b.max(1.0) + 0.5) as u32).min(max)
     })
 }
 
@@ -240,6 +244,15 @@ impl Quantiser16 {
     }
 }
 
+/// A histogram count: `u16` while a window's samples fit, else `u32`.
+trait Count: Copy + Default + Add<Output = Self> + Sub<Output = Self> + From<u16> + Into<u64> {}
+impl Count for u16 {}
+impl Count for u32 {}
+
+/// Largest window whose kernel counts (`window^2`, plus one column while
+/// sliding) fit in `u16`.
+const U16_COUNT_WINDOW: usize = 255;
+
 /// The constant-time sliding median over bin indices `< COARSE * FINE`.
 ///
 /// Calls `emit(index, lower, upper)` for every pixel with the two middle
@@ -249,26 +262,46 @@ fn sliding_median<const COARSE: usize, const FINE: usize, T>(
     width: usize,
     height: usize,
     window: usize,
-    mut emit: impl FnMut(usize, u16, u16),
+    emit: impl FnMut(usize, u16, u16),
 ) where
     T: Copy + Into<usize>,
 {
-    let nbins = COARSE * FINE;
+    if window <= U16_COUNT_WINDOW {
+        sliding_median_counted::<COARSE, FINE, T, u16>(bins, width, height, window, emit);
+    } else {
+        sliding_median_counted::<COARSE, FINE, T, u32>(bins, width, height, window, emit);
+    }
+}
+
+fn sliding_median_counted<const COARSE: usize, const FINE: usize, T, K>(
+    bins: &[T],
+    width: usize,
+    height: usize,
+    window: usize,
+    mut emit: impl FnMut(usize, u16, u16),
+) where
+    T: Copy + Into<usize>,
+    K: Count,
+{
     let before = (window - 1) / 2;
     let after = window / 2;
     let clamp_row = |y: isize| y.clamp(0, height as isize - 1) as usize;
     let clamp_col = |x: isize| x.clamp(0, width as isize - 1) as usize;
     let bin_at = |x: usize, y: usize| -> usize { bins[y * width + x].into() };
 
-    // Column histograms, `window` samples each (rows replicated at the borders),
-    // so their counts fit in u16 for windows up to 65535.
-    let mut col_fine = vec![0u16; width * nbins];
-    let mut col_coarse = vec![0u16; width * COARSE];
+    // Column histograms of the `window` rows around the current one (rows
+    // replicated at the borders), so each count is at most `window`. The
+    // fine level is stored coarse bin by coarse bin, columns side by side,
+    // so sliding one fine segment along a row reads memory in order.
+    let mut col_coarse = vec![[0u16; COARSE]; width];
+    let mut col_fine = vec![[0u16; FINE]; COARSE * width];
+    let mut add_sample = |x: usize, bin: usize, col_coarse: &mut [[u16; COARSE]]| {
+        col_coarse[x][bin / FINE] += 1;
+        col_fine[(bin / FINE) * width + x][bin % FINE] += 1;
+    };
     for x in 0..width {
         for dy in -(before as isize)..=(after as isize) {
-            let b = bin_at(x, clamp_row(dy));
-            col_fine[x * nbins + b] += 1;
-            col_coarse[x * COARSE + b / FINE] += 1;
+            add_sample(x, bin_at(x, clamp_row(dy)), &mut col_coarse);
         }
     }
 
@@ -279,7 +312,7 @@ fn sliding_median<const COARSE: usize, const FINE: usize, T>(
         (samples / 2 - 1, samples / 2)
     };
 
-    let mut kernel_fine = vec![0u32; nbins];
+    let mut kernel_fine = [[K::default(); FINE]; COARSE];
 
     for y in 0..height {
         if y > 0 {
@@ -287,22 +320,18 @@ fn sliding_median<const COARSE: usize, const FINE: usize, T>(
             let entering = clamp_row((y + after) as isize);
             if leaving != entering {
                 for x in 0..width {
-                    let out_bin = bin_at(x, leaving);
-                    let in_bin = bin_at(x, entering);
-                    col_fine[x * nbins + out_bin] -= 1;
-                    col_coarse[x * COARSE + out_bin / FINE] -= 1;
-                    col_fine[x * nbins + in_bin] += 1;
-                    col_coarse[x * COARSE + in_bin / FINE] += 1;
+                    let (out_bin, in_bin) = (bin_at(x, leaving), bin_at(x, entering));
+                    col_coarse[x][out_bin / FINE] -= 1;
+                    col_fine[(out_bin / FINE) * width + x][out_bin % FINE] -= 1;
+                    col_coarse[x][in_bin / FINE] += 1;
+                    col_fine[(in_bin / FINE) * width + x][in_bin % FINE] += 1;
                 }
             }
         }
 
-        let mut kernel_coarse = [0u32; COARSE];
+        let mut kernel_coarse = [K::default(); COARSE];
         for dx in -(before as isize)..=(after as isize) {
-            let col = &col_coarse[clamp_col(dx) * COARSE..][..COARSE];
-            for (k, &c) in kernel_coarse.iter_mut().zip(col) {
-                *k += u32::from(c);
-            }
+            add_assign(&mut kernel_coarse, &col_coarse[clamp_col(dx)]);
         }
         // Column position each fine segment of the kernel was last brought
         // up to date for; the column histograms changed, so none is valid.
@@ -313,95 +342,74 @@ fn sliding_median<const COARSE: usize, const FINE: usize, T>(
                 let leaving = clamp_col(x as isize - 1 - before as isize);
                 let entering = clamp_col((x + after) as isize);
                 if leaving != entering {
-                    let out_col = &col_coarse[leaving * COARSE..][..COARSE];
-                    let in_col = &col_coarse[entering * COARSE..][..COARSE];
-                    for ((k, &o), &i) in kernel_coarse.iter_mut().zip(out_col).zip(in_col) {
-                        *k = *k + u32::from(i) - u32::from(o);
-                    }
+                    slide(
+                        &mut kernel_coarse,
+                        &col_coarse[leaving],
+                        &col_coarse[entering],
+                    );
                 }
             }
-            let mut select = |rank: usize| -> u16 {
-                let mut below = 0usize;
+            let mut select = |rank: u64| -> u16 {
+                let mut below = 0u64;
                 let mut coarse = 0;
-                while below + kernel_coarse[coarse] as usize <= rank {
-                    below += kernel_coarse[coarse] as usize;
+                while below + kernel_coarse[coarse].into() <= rank {
+                    below += kernel_coarse[coarse].into();
                     coarse += 1;
                 }
-                let segment = &mut kernel_fine[coarse * FINE..][..FINE];
-                refresh_fine_segment::<FINE>(
-                    segment,
-                    &col_fine,
-                    nbins,
-                    coarse,
-                    &mut fine_valid_at[coarse],
-                    x,
-                    before,
-                    after,
-                    &clamp_col,
-                );
+                let columns = &col_fine[coarse * width..][..width];
+                let segment = &mut kernel_fine[coarse];
+                let valid_at = &mut fine_valid_at[coarse];
+                if *valid_at != x {
+                    if *valid_at == usize::MAX || 2 * (x - *valid_at) > window {
+                        // Sliding from the last valid position would touch
+                        // more columns than summing the window afresh.
+                        *segment = [K::default(); FINE];
+                        for dx in -(before as isize)..=(after as isize) {
+                            add_assign(segment, &columns[clamp_col(x as isize + dx)]);
+                        }
+                    } else {
+                        for step in *valid_at + 1..=x {
+                            let leaving = clamp_col(step as isize - 1 - before as isize);
+                            let entering = clamp_col((step + after) as isize);
+                            if leaving != entering {
+                                slide(segment, &columns[leaving], &columns[entering]);
+                            }
+                        }
+                    }
+                    *valid_at = x;
+                }
                 let mut fine = 0;
-                while below + segment[fine] as usize <= rank {
-                    below += segment[fine] as usize;
+                while below + segment[fine].into() <= rank {
+                    below += segment[fine].into();
                     fine += 1;
                 }
                 (coarse * FINE + fine) as u16
             };
-            let lower = select(rank_lower);
+            let lower = select(rank_lower as u64);
             let upper = if rank_upper == rank_lower {
                 lower
             } else {
-                select(rank_upper)
+                select(rank_upper as u64)
             };
             emit(y * width + x, lower, upper);
         }
     }
 }
 
-/// Brings one fine segment of the kernel histogram to column position `x`,
-/// either by sliding it from where it was last valid or, when that would
-/// touch more columns than the window has, by summing the window afresh.
-#[allow(clippy::too_many_arguments)]
-#[inline]
-fn refresh_fine_segment<const FINE: usize>(
-    segment: &mut [u32],
-    col_fine: &[u16],
-    nbins: usize,
-    coarse: usize,
-    valid_at: &mut usize,
-    x: usize,
-    before: usize,
-    after: usize,
-    clamp_col: &impl Fn(isize) -> usize,
-) {
-    let column = |c: usize| &col_fine[c * nbins + coarse * FINE..][..FINE];
-    if *valid_at == x {
-        return;
+#[inline(always)]
+fn add_assign<K: Count, const N: usize>(kernel: &mut [K; N], column: &[u16; N]) {
+    for (k, &c) in kernel.iter_mut().zip(column) {
+        *k = *k + K::from(c);
     }
-    let window = before + after + 1;
-    if *valid_at == usize::MAX || 2 * (x - *valid_at) > window {
-        segment.fill(0);
-        for dx in -(before as isize)..=(after as isize) {
-            for (k, &c) in segment.iter_mut().zip(column(clamp_col(x as isize + dx))) {
-                *k += u32::from(c);
-            }
-        }
-    } else {
-        for step in *valid_at + 1..=x {
-            let leaving = clamp_col(step as isize - 1 - before as isize);
-            let entering = clamp_col((step + after) as isize);
-            if leaving == entering {
-                continue;
-            }
-            for ((k, &o), &i) in segment
-                .iter_mut()
-                .zip(column(leaving))
-                .zip(column(entering))
-            {
-                *k = *k + u32::from(i) - u32::from(o);
-            }
-        }
+}
+
+/// One step of a sliding window: `kernel - leaving + entering`. The kernel
+/// holds the leaving column, so the subtraction cannot underflow.
+#[inline(always)]
+fn slide<K: Count, const N: usize>(kernel: &mut [K; N], leaving: &[u16; N], entering: &[u16; N]) {
+    for ((k, &o), &i) in kernel.iter_mut().zip(leaving).zip(entering) {
+        *k = *k - K::from(o) + K::from(i);
     }
-    *valid_at = x;
 }
 
 #[cfg(test)]
@@ -484,6 +492,21 @@ mod tests {
                 let want = brute_force(&pixels, width, height, window);
                 assert_eq!(got, want, "{width}x{height} window {window}");
             }
+        }
+    }
+
+    #[test]
+    fn windows_too_big_for_16_bit_counts_use_wider_ones() {
+        let (width, height) = (6, 4);
+        let pixels: Vec<u8> = noise(width * height, 5).map(|r| (r >> 30) as u8).collect();
+        let image = GrayImage::from_u8(width, height, pixels.clone()).unwrap();
+        for window in [U16_COUNT_WINDOW, U16_COUNT_WINDOW + 1, 300] {
+            let got = u8_pixels(&median_filter(&image, window));
+            assert_eq!(
+                got,
+                brute_force(&pixels, width, height, window),
+                "window {window}"
+            );
         }
     }
 

@@ -2,6 +2,7 @@
 //! measures them, and the paper's rule that drops every object much shorter
 //! than the longest one (paper section 3.1).
 
+use super::runs::{connected_runs, Connectivity};
 use super::{BoundingBox, Mask};
 
 /// What is known about one connected component.
@@ -56,17 +57,29 @@ impl Moments {
         }
     }
 
-    fn add(&mut self, x: usize, y: usize) {
-        let (xu, yu) = (x as u64, y as u64);
-        self.count += 1;
-        self.sum_x += xu;
-        self.sum_y += yu;
-        self.sum_xx += xu * xu;
-        self.sum_yy += yu * yu;
-        self.sum_xy += xu * yu;
-        self.min_x = self.min_x.min(x);
+    /// Adds the pixels `start..end` of row `y`, with the closed forms of
+    /// the sums of `x` and `x^2` over a range.
+    fn add_run(&mut self, y: usize, start: usize, end: usize) {
+        // Sum of k^2 for k in 0..n.
+        let squares_below = |n: u64| {
+            if n == 0 {
+                0
+            } else {
+                (n - 1) * n * (2 * n - 1) / 6
+            }
+        };
+        let (y64, a, b) = (y as u64, start as u64, end as u64);
+        let n = b - a;
+        let sum_x = (a + b - 1) * n / 2;
+        self.count += n;
+        self.sum_x += sum_x;
+        self.sum_y += y64 * n;
+        self.sum_xx += squares_below(b) - squares_below(a);
+        self.sum_yy += y64 * y64 * n;
+        self.sum_xy += y64 * sum_x;
+        self.min_x = self.min_x.min(start);
         self.min_y = self.min_y.min(y);
-        self.max_x = self.max_x.max(x);
+        self.max_x = self.max_x.max(end - 1);
         self.max_y = self.max_y.max(y);
     }
 
@@ -130,37 +143,25 @@ impl Components {
     /// ```
     pub fn label(mask: &Mask) -> Components {
         let (width, height) = (mask.width, mask.height);
+        let (runs, roots) = connected_runs(mask, true, Connectivity::Eight);
+        // Roots are first runs, visited in raster order: labels follow first pixels.
+        let mut label_of_root = vec![0u32; runs.len()];
+        let mut moments: Vec<Moments> = Vec::new();
         let mut labels = vec![0u32; mask.data.len()];
-        let mut info = Vec::new();
-        let mut stack = Vec::new();
-        for start in 0..mask.data.len() {
-            if !mask.data[start] || labels[start] != 0 {
-                continue;
+        for (run, &root) in runs.iter().zip(&roots) {
+            if label_of_root[root] == 0 {
+                moments.push(Moments::starting_at(run.start, run.y));
+                label_of_root[root] = moments.len() as u32;
             }
-            let label = info.len() as u32 + 1;
-            let mut moments = Moments::starting_at(start % width, start / width);
-            labels[start] = label;
-            stack.push(start);
-            while let Some(i) = stack.pop() {
-                let (x, y) = (i % width, i / width);
-                moments.add(x, y);
-                for ny in y.saturating_sub(1)..=(y + 1).min(height - 1) {
-                    for nx in x.saturating_sub(1)..=(x + 1).min(width - 1) {
-                        let j = ny * width + nx;
-                        if mask.data[j] && labels[j] == 0 {
-                            labels[j] = label;
-                            stack.push(j);
-                        }
-                    }
-                }
-            }
-            info.push(moments.info(width, height));
+            let label = label_of_root[root];
+            moments[label as usize - 1].add_run(run.y, run.start, run.end);
+            labels[run.y * width + run.start..run.y * width + run.end].fill(label);
         }
         Components {
             width,
             height,
             labels,
-            info,
+            info: moments.iter().map(|m| m.info(width, height)).collect(),
         }
     }
 

@@ -1,6 +1,7 @@
 //! Morphological hole filling as MATLAB `imfill(bw, 'holes')` does it
 //! (paper section 3.1): the holes and cracks inside fibers become foreground.
 
+use super::runs::{connected_runs, Connectivity};
 use super::Mask;
 
 /// Returns `mask` with every hole filled: a background pixel that cannot be
@@ -27,45 +28,20 @@ use super::Mask;
 /// ```
 pub fn fill_holes(mask: &Mask) -> Mask {
     let (width, height) = (mask.width, mask.height);
-    if width == 0 || height == 0 {
-        return mask.clone();
-    }
-    let mut outside = vec![false; mask.data.len()];
-    let mut stack = Vec::new();
-    let visit = |i: usize, outside: &mut Vec<bool>, stack: &mut Vec<usize>| {
-        if !mask.data[i] && !outside[i] {
-            outside[i] = true;
-            stack.push(i);
-        }
-    };
-    for x in 0..width {
-        visit(x, &mut outside, &mut stack);
-        visit((height - 1) * width + x, &mut outside, &mut stack);
-    }
-    for y in 0..height {
-        visit(y * width, &mut outside, &mut stack);
-        visit(y * width + width - 1, &mut outside, &mut stack);
-    }
-    while let Some(i) = stack.pop() {
-        let (x, y) = (i % width, i / width);
-        if x > 0 {
-            visit(i - 1, &mut outside, &mut stack);
-        }
-        if x + 1 < width {
-            visit(i + 1, &mut outside, &mut stack);
-        }
-        if y > 0 {
-            visit(i - width, &mut outside, &mut stack);
-        }
-        if y + 1 < height {
-            visit(i + width, &mut outside, &mut stack);
+    let (runs, roots) = connected_runs(mask, false, Connectivity::Four);
+    let mut reaches_border = vec![false; runs.len()];
+    for (run, &root) in runs.iter().zip(&roots) {
+        if run.y == 0 || run.y + 1 == height || run.start == 0 || run.end == width {
+            reaches_border[root] = true;
         }
     }
-    Mask {
-        width,
-        height,
-        data: outside.into_iter().map(|o| !o).collect(),
+    let mut filled = mask.clone();
+    for (run, &root) in runs.iter().zip(&roots) {
+        if !reaches_border[root] {
+            filled.data[run.y * width + run.start..run.y * width + run.end].fill(true);
+        }
     }
+    filled
 }
 
 #[cfg(test)]

@@ -11,6 +11,7 @@ pub mod fill_holes;
 pub mod image;
 pub mod mask;
 pub mod pipeline;
+mod runs;
 pub mod segment;
 pub mod threshold;
 pub mod types;

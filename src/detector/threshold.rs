@@ -96,21 +96,62 @@ pub fn otsu_level(image: &GrayImage) -> f64 {
 /// MATLAB `im2bw(image, level)`: `true` where the sample is greater than
 /// `level` times the largest sample value (255 or 65535), compared in `f64`.
 pub fn above_level(image: &GrayImage, level: f64) -> Mask {
+    split_at_level(image, level, true)
+}
+
+/// The smallest sample value `v <= max` with `v as f64 > cut`, or `max + 1`.
+/// The comparison is monotone in `v`, so one integer compare per pixel then
+/// gives exactly `im2bw`'s floating-point result.
+fn first_above(cut: f64, max: u32) -> u32 {
+    let (mut lo, mut hi) = (0u32, max + 1);
+    while lo < hi {
+        let mid = lo + (hi - lo) / 2;
+        if f64::from(mid) > cut {
+            hi = mid;
+        } else {
+            lo = mid + 1;
+        }
+    }
+    lo
+}
+
+/// `im2bw` when `light` is true, its complement otherwise.
+fn split_at_level(image: &GrayImage, level: f64, light: bool) -> Mask {
     let (width, height) = (image.width(), image.height());
     let data = match image {
         GrayImage::U8 { pixels, .. } => {
-            let cut = f64::from(u8::MAX) * level;
-            pixels.iter().map(|&p| f64::from(p) > cut).collect()
+            let first = first_above(f64::from(u8::MAX) * level, u32::from(u8::MAX));
+            pixels
+                .iter()
+                .map(|&p| (u32::from(p) >= first) == light)
+                .collect()
         }
         GrayImage::U16 { pixels, .. } => {
-            let cut = f64::from(u16::MAX) * level;
-            pixels.iter().map(|&p| f64::from(p) > cut).collect()
+            let first = first_above(f64::from(u16::MAX) * level, u32::from(u16::MAX));
+            pixels
+                .iter()
+                .map(|&p| (u32::from(p) >= first) == light)
+                .collect()
         }
     };
     Mask {
         width,
         height,
         data,
+    }
+}
+
+/// Number of samples `im2bw` sets at `level`.
+fn count_above(image: &GrayImage, level: f64) -> usize {
+    match image {
+        GrayImage::U8 { pixels, .. } => {
+            let first = first_above(f64::from(u8::MAX) * level, u32::from(u8::MAX));
+            pixels.iter().filter(|&&p| u32::from(p) >= first).count()
+        }
+        GrayImage::U16 { pixels, .. } => {
+            let first = first_above(f64::from(u16::MAX) * level, u32::from(u16::MAX));
+            pixels.iter().filter(|&&p| u32::from(p) >= first).count()
+        }
     }
 }
 
@@ -142,19 +183,20 @@ pub struct Thresholded {
 /// ```
 pub fn threshold(image: &GrayImage, polarity: Polarity) -> Thresholded {
     let level = otsu_level(image);
-    let mut fibers = above_level(image, level);
-    let light_pixels = fibers.count();
-    let dark_pixels = fibers.data.len() - light_pixels;
     let polarity = match polarity {
-        Polarity::Auto if light_pixels < dark_pixels => Polarity::Light,
-        Polarity::Auto => Polarity::Dark,
+        Polarity::Auto => {
+            let light_pixels = count_above(image, level);
+            let dark_pixels = image.width() * image.height() - light_pixels;
+            if light_pixels < dark_pixels {
+                Polarity::Light
+            } else {
+                Polarity::Dark
+            }
+        }
         forced => forced,
     };
-    if polarity == Polarity::Dark {
-        fibers.data.iter_mut().for_each(|v| *v = !*v);
-    }
     Thresholded {
-        fibers,
+        fibers: split_at_level(image, level, polarity == Polarity::Light),
         level,
         polarity,
     }
@@ -248,6 +290,24 @@ mod tests {
         );
         let img16 = GrayImage::from_u16(2, 1, vec![257 * 101, 257 * 101 + 1]).unwrap();
         assert_eq!(above_level(&img16, 101.0 / 255.0).data, vec![false, true]);
+    }
+
+    #[test]
+    fn first_above_agrees_with_the_float_comparison() {
+        for cut in [
+            -1.0,
+            0.0,
+            0.5,
+            101.0,
+            101.00000000000001,
+            254.99,
+            255.0,
+            300.0,
+        ] {
+            let first = first_above(cut, 255);
+            assert!((0..first).all(|v| f64::from(v) <= cut), "{cut}");
+            assert!((first..=255).all(|v| f64::from(v) > cut), "{cut}");
+        }
     }
 
     #[test]
