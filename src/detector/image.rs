@@ -88,7 +88,9 @@ impl GrayImage {
     pub fn to_unit_f32(&self) -> Vec<f32> {
         match self {
             GrayImage::U8 { pixels, .. } => pixels.iter().map(|&p| p as f32 / 255.0).collect(),
-            GrayImage::U16 { pixels, .. } => pixels.iter().map(|&p| p as f32 / 65535.0).collect(),
+            GrayImage::U16 { pixels, .. } => {
+                pixels.iter().map(|&p| p as f32 / 65535.0).collect()
+            }
         }
     }
 }

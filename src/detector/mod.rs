@@ -19,5 +19,5 @@ pub mod types;
 pub use config::{DetectorConfig, Method, Polarity};
 pub use image::GrayImage;
 pub use mask::Mask;
-pub use pipeline::detect;
 pub use types::{BoundingBox, Detection, Fiber, FiberFlag};
+pub use pipeline::detect;

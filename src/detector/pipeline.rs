@@ -1,6 +1,6 @@
 //! The whole method of the paper, stage after stage (sections 3.1 to 3.5).
 
-use super::{Detection, DetectorConfig, GrayImage};
+use super::{DetectorConfig, Detection, GrayImage};
 
 /// Finds the fibers in `image` and the two ends of each.
 pub fn detect(image: &GrayImage, config: &DetectorConfig) -> Detection {
