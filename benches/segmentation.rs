@@ -1,9 +1,14 @@
 //! Speed of the segmentation stages on a 1600x1200 8-bit frame, the camera's
 //! size: each stage alone, and `segment` without and with the 51x51 median.
+//!
+//! Every benchmark runs twice: timed by the wall clock (criterion's default)
+//! and by the CPU time of the benchmark thread, which is what the stage costs
+//! on one core even when other processes compete for the machine.
 
 use std::hint::black_box;
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::measurement::{Measurement, ValueFormatter};
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use fiber_ends::detector::background::{correct_background, flat_field, median_filter};
 use fiber_ends::detector::components::Components;
 use fiber_ends::detector::fill_holes::fill_holes;
@@ -87,7 +92,73 @@ fn synthetic_frame() -> GrayImage {
     }
 }
 
-fn stages(c: &mut Criterion) {
+/// CPU time consumed by the calling thread (`CLOCK_THREAD_CPUTIME_ID`), in nanoseconds.
+struct ThreadCpuTime;
+
+fn thread_cpu_nanos() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec for the duration of the call.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+impl Measurement for ThreadCpuTime {
+    type Intermediate = u64;
+    type Value = u64;
+    fn start(&self) -> u64 {
+        thread_cpu_nanos()
+    }
+    fn end(&self, start: u64) -> u64 {
+        thread_cpu_nanos() - start
+    }
+    fn add(&self, a: &u64, b: &u64) -> u64 {
+        a + b
+    }
+    fn zero(&self) -> u64 {
+        0
+    }
+    fn to_f64(&self, value: &u64) -> f64 {
+        *value as f64
+    }
+    fn formatter(&self) -> &dyn ValueFormatter {
+        &NanosAsMillis
+    }
+}
+
+/// Shows CPU nanoseconds as milliseconds of CPU time.
+struct NanosAsMillis;
+
+impl ValueFormatter for NanosAsMillis {
+    fn scale_values(&self, _typical: f64, values: &mut [f64]) -> &'static str {
+        values.iter_mut().for_each(|v| *v /= 1e6);
+        "ms cpu"
+    }
+    fn scale_throughputs(
+        &self,
+        _typical: f64,
+        _t: &Throughput,
+        values: &mut [f64],
+    ) -> &'static str {
+        self.scale_values(0.0, values)
+    }
+    fn scale_for_machines(&self, _values: &mut [f64]) -> &'static str {
+        "ns"
+    }
+}
+
+fn wall_clock(c: &mut Criterion) {
+    stages(c, "segmentation_1600x1200");
+}
+
+fn thread_cpu(c: &mut Criterion<ThreadCpuTime>) {
+    stages(c, "segmentation_1600x1200_cpu");
+}
+
+fn stages<M: Measurement>(c: &mut Criterion<M>, group_name: &str) {
     let frame = synthetic_frame();
     let background = median_filter(&frame, 51);
     let corrected = correct_background(&frame, 51);
@@ -95,7 +166,7 @@ fn stages(c: &mut Criterion) {
     let filled = fill_holes(&fibers);
     let labelled = Components::label(&filled);
 
-    let mut group = c.benchmark_group("segmentation_1600x1200");
+    let mut group = c.benchmark_group(group_name);
     group.sample_size(10);
     for window in [11, 51] {
         group.bench_function(format!("median_filter_{window}"), |b| {
@@ -135,5 +206,10 @@ fn stages(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, stages);
-criterion_main!(benches);
+criterion_group!(wall, wall_clock);
+criterion_group! {
+    name = cpu;
+    config = Criterion::default().with_measurement(ThreadCpuTime);
+    targets = thread_cpu
+}
+criterion_main!(wall, cpu);

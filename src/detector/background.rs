@@ -396,19 +396,23 @@ fn sliding_median_counted<const COARSE: usize, const FINE: usize, T, K>(
     }
 }
 
+// Index loops over fixed-size arrays: the form the compiler turns into
+// whole-register vector adds (zipped iterators stayed scalar here).
+#[allow(clippy::needless_range_loop)]
 #[inline(always)]
 fn add_assign<K: Count, const N: usize>(kernel: &mut [K; N], column: &[u16; N]) {
-    for (k, &c) in kernel.iter_mut().zip(column) {
-        *k = *k + K::from(c);
+    for i in 0..N {
+        kernel[i] = kernel[i] + K::from(column[i]);
     }
 }
 
 /// One step of a sliding window: `kernel - leaving + entering`. The kernel
 /// holds the leaving column, so the subtraction cannot underflow.
+#[allow(clippy::needless_range_loop)]
 #[inline(always)]
 fn slide<K: Count, const N: usize>(kernel: &mut [K; N], leaving: &[u16; N], entering: &[u16; N]) {
-    for ((k, &o), &i) in kernel.iter_mut().zip(leaving).zip(entering) {
-        *k = *k - K::from(o) + K::from(i);
+    for i in 0..N {
+        kernel[i] = kernel[i] - K::from(leaving[i]) + K::from(entering[i]);
     }
 }
 
