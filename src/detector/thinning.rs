@@ -132,88 +132,169 @@ pub fn thin(mask: &Mask) -> Mask {
     if width == 0 || height == 0 {
         return mask.clone();
     }
-    let mut padded = PaddedImage::from_mask(mask);
-    let stride = padded.stride;
-    // `queued[i]`: pixel i is in the work list; keeps the list free of duplicates.
-    let mut queued = vec![false; padded.pixels.len()];
-    let mut work: Vec<usize> = Vec::new();
-    for y in 0..height {
-        let row = (y + 1) * stride + 1;
-        for i in row..row + width {
-            if padded.is_set(i) {
-                let code = padded.code(i);
-                if FIRST_SUBITERATION[code] || SECOND_SUBITERATION[code] {
+    let mut image = PaddedImage::from_mask(mask);
+    let first = SubIteration::new(&FIRST_SUBITERATION, &SECOND_SUBITERATION);
+    let second = SubIteration::new(&SECOND_SUBITERATION, &FIRST_SUBITERATION);
+
+    let mut work = WorkList::default();
+    let stride = image.stride;
+    for y in 1..=height {
+        for i in y * stride + 1..y * stride + 1 + width {
+            if image.pixels[i] & FOREGROUND != 0 {
+                let index = image.window(i);
+                if first.action[index] != DROP || second.action[index] != DROP {
+                    image.pixels[i] |= QUEUED;
                     work.push(i);
                 }
             }
         }
     }
-    for &i in &work {
-        queued[i] = true;
-    }
 
-    let mut next = Vec::with_capacity(work.len());
-    let mut deleted = Vec::new();
-    let tables = [
-        (&FIRST_SUBITERATION, &SECOND_SUBITERATION),
-        (&SECOND_SUBITERATION, &FIRST_SUBITERATION),
-    ];
-    while !work.is_empty() {
+    let mut next = WorkList::default();
+    let mut deleted = WorkList::default();
+    while work.len > 0 {
         let mut changed = false;
-        for (table, other) in tables {
-            // Decide on the image as it was when the sub-iteration started…
-            next.clear();
-            deleted.clear();
-            for &i in &work {
-                let code = padded.code(i);
-                if table[code] {
-                    deleted.push(i);
-                } else if other[code] {
-                    next.push(i);
-                } else {
-                    queued[i] = false;
-                }
-            }
-            // …then delete all at once, and requeue the neighbours whose
-            // neighbourhood just changed.
-            for &i in &deleted {
-                padded.pixels[i] = 0;
-                queued[i] = false;
-            }
-            for &i in &deleted {
-                for offset in padded.offsets {
-                    let j = i.wrapping_add_signed(offset);
-                    if padded.is_set(j) && !queued[j] {
-                        queued[j] = true;
-                        next.push(j);
-                    }
-                }
-            }
-            changed |= !deleted.is_empty();
+        for sub_iteration in [&first, &second] {
+            sub_iteration.run(&mut image, &work, &mut next, &mut deleted);
+            changed |= deleted.len > 0;
             std::mem::swap(&mut work, &mut next);
         }
         if !changed {
             break;
         }
     }
-    padded.into_mask(width, height)
+    image.into_mask(width, height)
 }
 
-/// A `u8` copy of a mask with a one-pixel background frame, so every pixel
+const FOREGROUND: u8 = 1;
+/// Set while the pixel is in the work list; keeps the list free of duplicates.
+const QUEUED: u8 = 2;
+
+const DROP: u8 = 0;
+const DELETE: u8 = 1;
+const KEEP: u8 = 2;
+
+/// One sub-iteration's decision for every 3x3 window, indexed by
+/// [`PaddedImage::window`]: delete the pixel, keep it in the work list
+/// because the other sub-iteration may delete it, or drop it from the list.
+struct SubIteration {
+    action: [u8; 512],
+}
+
+impl SubIteration {
+    fn new(this: &[bool; 256], other: &[bool; 256]) -> Self {
+        let mut action = [DROP; 512];
+        for (window, slot) in action.iter_mut().enumerate() {
+            if window & CENTRE_BIT == 0 {
+                continue;
+            }
+            let code = neighbour_code_of_window(window);
+            *slot = if this[code] {
+                DELETE
+            } else if other[code] {
+                KEEP
+            } else {
+                DROP
+            };
+        }
+        SubIteration { action }
+    }
+
+    /// Decides on the image as it is when the sub-iteration starts, then
+    /// deletes all at once and queues the neighbours whose neighbourhood
+    /// changed. Branch-free on the data, which is what makes it fast: the
+    /// outcomes are too irregular for the branch predictor.
+    fn run(
+        &self,
+        image: &mut PaddedImage,
+        work: &WorkList,
+        next: &mut WorkList,
+        deleted: &mut WorkList,
+    ) {
+        next.reset(work.len * 9);
+        deleted.reset(work.len);
+        for &i in work.items() {
+            let i = i as usize;
+            let action = self.action[image.window(i)];
+            deleted.push_if(i, action == DELETE);
+            next.push_if(i, action == KEEP);
+            // Dropped pixels leave the list; the others keep their flag.
+            image.pixels[i] &= !(QUEUED * u8::from(action == DROP));
+        }
+        for &i in deleted.items() {
+            image.pixels[i as usize] = 0;
+        }
+        for &i in deleted.items() {
+            for offset in image.offsets {
+                let j = (i as usize).wrapping_add_signed(offset);
+                let value = image.pixels[j];
+                next.push_if(j, value == FOREGROUND);
+                image.pixels[j] = value | ((value & FOREGROUND) * QUEUED);
+            }
+        }
+    }
+}
+
+/// Bit of the centre pixel in a [`PaddedImage::window`] index.
+const CENTRE_BIT: usize = 1 << 4;
+
+/// The [`NEIGHBOUR_OFFSETS`] code of a window index whose bits are, row by
+/// row, NW N NE / W C E / SW S SE (bit 0 to bit 8).
+fn neighbour_code_of_window(window: usize) -> usize {
+    let b = |k: usize| (window >> k) & 1;
+    b(5) | b(2) << 1 | b(1) << 2 | b(0) << 3 | b(3) << 4 | b(6) << 5 | b(7) << 6 | b(8) << 7
+}
+
+/// Padded pixel indices with a length kept apart from the buffer, so pushes
+/// can be unconditional stores.
+#[derive(Default)]
+struct WorkList {
+    items: Vec<u32>,
+    len: usize,
+}
+
+impl WorkList {
+    fn push(&mut self, i: usize) {
+        self.items.truncate(self.len);
+        self.items.push(i as u32);
+        self.len += 1;
+    }
+
+    /// Makes room for `capacity` conditional pushes and empties the list.
+    fn reset(&mut self, capacity: usize) {
+        if self.items.len() < capacity {
+            self.items.resize(capacity, 0);
+        }
+        self.len = 0;
+    }
+
+    #[inline(always)]
+    fn push_if(&mut self, i: usize, condition: bool) {
+        self.items[self.len] = i as u32;
+        self.len += usize::from(condition);
+    }
+
+    fn items(&self) -> &[u32] {
+        &self.items[..self.len]
+    }
+}
+
+/// A byte copy of a mask with a one-pixel background frame, so every pixel
 /// of the mask has eight neighbours in memory (the zero padding of MATLAB's
-/// `bwlookup`).
-pub(crate) struct PaddedImage {
-    pub(crate) pixels: Vec<u8>,
-    pub(crate) stride: usize,
+/// `bwlookup`). Bit 0 is the pixel, bit 1 the work-list flag.
+struct PaddedImage {
+    pixels: Vec<u8>,
+    stride: usize,
     /// Index offsets of the neighbours in [`NEIGHBOUR_OFFSETS`] order.
-    pub(crate) offsets: [isize; 8],
+    offsets: [isize; 8],
 }
 
 impl PaddedImage {
-    pub(crate) fn from_mask(mask: &Mask) -> Self {
+    fn from_mask(mask: &Mask) -> Self {
         let stride = mask.width + 2;
-        let mut pixels = vec![0u8; stride * (mask.height + 2)];
-        for (y, row) in mask.data.chunks_exact(mask.width.max(1)).enumerate() {
+        // One spare byte so the last window's 4-byte row reads stay inside.
+        let mut pixels = vec![0u8; stride * (mask.height + 2) + 1];
+        for (y, row) in mask.data.chunks_exact(mask.width).enumerate() {
             let start = (y + 1) * stride + 1;
             for (dst, &src) in pixels[start..start + mask.width].iter_mut().zip(row) {
                 *dst = u8::from(src);
@@ -228,25 +309,18 @@ impl PaddedImage {
         }
     }
 
+    /// The 3x3 window around padded index `i` as a 9-bit index (NW N NE /
+    /// W C E / SW S SE from bit 0), read as three 4-byte loads.
     #[inline(always)]
-    pub(crate) fn is_set(&self, i: usize) -> bool {
-        self.pixels[i] != 0
-    }
-
-    /// The 8-neighbourhood code of padded index `i` (bit layout of
-    /// [`NEIGHBOUR_OFFSETS`]); `i` must not lie on the frame.
-    #[inline(always)]
-    pub(crate) fn code(&self, i: usize) -> usize {
-        let p = &self.pixels;
-        let s = self.stride;
-        usize::from(p[i + 1])
-            | usize::from(p[i + 1 - s]) << 1
-            | usize::from(p[i - s]) << 2
-            | usize::from(p[i - 1 - s]) << 3
-            | usize::from(p[i - 1]) << 4
-            | usize::from(p[i - 1 + s]) << 5
-            | usize::from(p[i + s]) << 6
-            | usize::from(p[i + 1 + s]) << 7
+    fn window(&self, i: usize) -> usize {
+        let row = |start: usize| {
+            let p = &self.pixels;
+            let bytes = u32::from_le_bytes([p[start], p[start + 1], p[start + 2], p[start + 3]]);
+            // Gathers bit 0 of bytes 0, 1 and 2 into bits 14, 15 and 16:
+            // the three partial products land on distinct bits, so no carries.
+            (((bytes & 0x0001_0101).wrapping_mul(0x4081) >> 14) & 7) as usize
+        };
+        row(i - 1 - self.stride) | row(i - 1) << 3 | row(i - 1 + self.stride) << 6
     }
 
     fn into_mask(self, width: usize, height: usize) -> Mask {
@@ -254,7 +328,7 @@ impl PaddedImage {
         for (y, row) in mask.data.chunks_exact_mut(width).enumerate() {
             let start = (y + 1) * self.stride + 1;
             for (dst, &src) in row.iter_mut().zip(&self.pixels[start..start + width]) {
-                *dst = src != 0;
+                *dst = src & FOREGROUND != 0;
             }
         }
         mask
