@@ -277,6 +277,7 @@ mod tests {
             let p = [x as f64, y as f64];
             let back = pca.to_image(pca.project(p));
             assert!(close(back, p), "{p:?} -> {back:?}");
+            assert_eq!([back[0].round() as usize, back[1].round() as usize], [x, y]);
         }
     }
 

@@ -294,6 +294,9 @@ def fixtures():
     for t in np.linspace(0.3, 4.2 * np.pi, 900):
         disk_stamp(spiral, 35 + 2.3 * t * np.cos(t), 35 + 2.3 * t * np.sin(t), 2.5)
     out["curled_fiber"] = spiral
+    # A full camera frame, from its own generator so the fixtures above stay put.
+    frame_rng = np.random.default_rng(20260215)
+    out["fibers_full_frame"] = fiber_mask(frame_rng, 1600, 1200, 12, 20, 60)
     return out
 
 
