@@ -132,20 +132,23 @@ pub fn thin(mask: &Mask) -> Mask {
     if width == 0 || height == 0 {
         return mask.clone();
     }
-    let mut image = PaddedImage::from_mask(mask);
+    let mut image = BitImage::from_mask(mask);
     let first = SubIteration::new(&FIRST_SUBITERATION, &SECOND_SUBITERATION);
     let second = SubIteration::new(&SECOND_SUBITERATION, &FIRST_SUBITERATION);
 
     let mut work = WorkList::default();
-    let stride = image.stride;
-    for y in 1..=height {
-        for i in y * stride + 1..y * stride + 1 + width {
-            if image.pixels[i] & FOREGROUND != 0 {
-                let index = image.window(i);
-                if first.action[index] != DROP || second.action[index] != DROP {
-                    image.pixels[i] |= QUEUED;
-                    work.push(i);
-                }
+    for byte in image.stride..image.foreground.len() - image.stride {
+        // Both tables need a background 4-neighbour (Guo-Hall G1), so only
+        // boundary pixels can start in the work list; they are found 8 at
+        // a time.
+        let mut bits = image.boundary_bits(byte);
+        while bits != 0 {
+            let i = byte * 8 + bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            let window = image.window(i);
+            if first.action[window] != DROP || second.action[window] != DROP {
+                image.set_queued(i);
+                work.push(i);
             }
         }
     }
@@ -163,20 +166,16 @@ pub fn thin(mask: &Mask) -> Mask {
             break;
         }
     }
-    image.into_mask(width, height)
+    image.into_mask()
 }
-
-const FOREGROUND: u8 = 1;
-/// Set while the pixel is in the work list; keeps the list free of duplicates.
-const QUEUED: u8 = 2;
 
 const DROP: u8 = 0;
 const DELETE: u8 = 1;
 const KEEP: u8 = 2;
 
 /// One sub-iteration's decision for every 3x3 window, indexed by
-/// [`PaddedImage::window`]: delete the pixel, keep it in the work list
-/// because the other sub-iteration may delete it, or drop it from the list.
+/// [`BitImage::window`]: delete the pixel, keep it in the work list because
+/// the other sub-iteration may delete it, or drop it from the list.
 struct SubIteration {
     action: [u8; 512],
 }
@@ -202,40 +201,36 @@ impl SubIteration {
 
     /// Decides on the image as it is when the sub-iteration starts, then
     /// deletes all at once and queues the neighbours whose neighbourhood
-    /// changed. Branch-free on the data, which is what makes it fast: the
-    /// outcomes are too irregular for the branch predictor.
+    /// changed. The list updates are unconditional stores with a
+    /// conditional length, since the outcomes follow no pattern a branch
+    /// predictor could learn.
     fn run(
         &self,
-        image: &mut PaddedImage,
+        image: &mut BitImage,
         work: &WorkList,
         next: &mut WorkList,
         deleted: &mut WorkList,
     ) {
-        next.reset(work.len * 9);
-        deleted.reset(work.len);
+        // Each pixel is kept or deleted at most once, and a deletion queues
+        // at most its 8 neighbours.
+        next.reset(work.len * 8 + 1);
+        deleted.reset(work.len + 1);
         for &i in work.items() {
-            let i = i as usize;
             let action = self.action[image.window(i)];
             deleted.push_if(i, action == DELETE);
             next.push_if(i, action == KEEP);
-            // Dropped pixels leave the list; the others keep their flag.
-            image.pixels[i] &= !(QUEUED * u8::from(action == DROP));
+            image.clear_queued_if(i, action == DROP);
         }
         for &i in deleted.items() {
-            image.pixels[i as usize] = 0;
+            image.delete(i);
         }
         for &i in deleted.items() {
-            for offset in image.offsets {
-                let j = (i as usize).wrapping_add_signed(offset);
-                let value = image.pixels[j];
-                next.push_if(j, value == FOREGROUND);
-                image.pixels[j] = value | ((value & FOREGROUND) * QUEUED);
-            }
+            image.queue_neighbours(i, next);
         }
     }
 }
 
-/// Bit of the centre pixel in a [`PaddedImage::window`] index.
+/// Bit of the centre pixel in a [`BitImage::window`] index.
 const CENTRE_BIT: usize = 1 << 4;
 
 /// The [`NEIGHBOUR_OFFSETS`] code of a window index whose bits are, row by
@@ -245,18 +240,18 @@ fn neighbour_code_of_window(window: usize) -> usize {
     b(5) | b(2) << 1 | b(1) << 2 | b(0) << 3 | b(3) << 4 | b(6) << 5 | b(7) << 6 | b(8) << 7
 }
 
-/// Padded pixel indices with a length kept apart from the buffer, so pushes
-/// can be unconditional stores.
+/// Bit indices of pixels, with a length kept apart from the buffer so that
+/// pushes can be unconditional stores.
 #[derive(Default)]
 struct WorkList {
-    items: Vec<u32>,
+    items: Vec<usize>,
     len: usize,
 }
 
 impl WorkList {
     fn push(&mut self, i: usize) {
         self.items.truncate(self.len);
-        self.items.push(i as u32);
+        self.items.push(i);
         self.len += 1;
     }
 
@@ -270,65 +265,137 @@ impl WorkList {
 
     #[inline(always)]
     fn push_if(&mut self, i: usize, condition: bool) {
-        self.items[self.len] = i as u32;
+        self.items[self.len] = i;
         self.len += usize::from(condition);
     }
 
-    fn items(&self) -> &[u32] {
+    fn items(&self) -> &[usize] {
         &self.items[..self.len]
     }
 }
 
-/// A byte copy of a mask with a one-pixel background frame, so every pixel
-/// of the mask has eight neighbours in memory (the zero padding of MATLAB's
-/// `bwlookup`). Bit 0 is the pixel, bit 1 the work-list flag.
-struct PaddedImage {
-    pixels: Vec<u8>,
+/// The mask packed 8 pixels a byte (bit k of a byte is the k-th pixel from
+/// the left), with a background frame so every pixel has eight neighbours
+/// in memory: MATLAB's zero padding. The frame is one byte wide on the left
+/// so rows pack byte-aligned, at least one bit on the right, one row above
+/// and below. A second bit plane marks the pixels in the work list. At an
+/// eighth of a byte image, both planes of a camera frame stay in cache.
+struct BitImage {
+    foreground: Vec<u8>,
+    queued: Vec<u8>,
+    /// Bytes per padded row.
     stride: usize,
-    /// Index offsets of the neighbours in [`NEIGHBOUR_OFFSETS`] order.
-    offsets: [isize; 8],
+    width: usize,
+    height: usize,
 }
 
-impl PaddedImage {
+impl BitImage {
     fn from_mask(mask: &Mask) -> Self {
-        let stride = mask.width + 2;
-        // One spare byte so the last window's 4-byte row reads stay inside.
-        let mut pixels = vec![0u8; stride * (mask.height + 2) + 1];
-        for (y, row) in mask.data.chunks_exact(mask.width).enumerate() {
-            let start = (y + 1) * stride + 1;
-            for (dst, &src) in pixels[start..start + mask.width].iter_mut().zip(row) {
-                *dst = u8::from(src);
+        let (width, height) = (mask.width, mask.height);
+        // Left frame byte, the pixels, and two bytes so that the 16-bit
+        // window reads of the last pixel stay in the row.
+        let stride = 1 + width.div_ceil(8) + 2;
+        let mut foreground = vec![0u8; stride * (height + 2)];
+        for (y, row) in mask.data.chunks_exact(width).enumerate() {
+            let packed = &mut foreground[(y + 1) * stride + 1..(y + 2) * stride];
+            let mut chunks = row.chunks_exact(8);
+            for (dst, chunk) in packed.iter_mut().zip(&mut chunks) {
+                let bytes = u64::from_le_bytes(std::array::from_fn(|k| u8::from(chunk[k])));
+                // Gathers bit 0 of byte k into bit 56 + k; the partial
+                // products all land on distinct bits, so nothing carries.
+                *dst = (bytes.wrapping_mul(0x0102_0408_1020_4080) >> 56) as u8;
+            }
+            let tail = chunks.remainder();
+            if !tail.is_empty() {
+                let byte = tail
+                    .iter()
+                    .enumerate()
+                    .fold(0u8, |acc, (k, &set)| acc | (u8::from(set) << k));
+                packed[row.len() / 8] = byte;
             }
         }
-        let s = stride as isize;
-        let offsets = NEIGHBOUR_OFFSETS.map(|(dx, dy)| dy * s + dx);
-        PaddedImage {
-            pixels,
+        BitImage {
+            queued: vec![0u8; foreground.len()],
+            foreground,
             stride,
-            offsets,
+            width,
+            height,
         }
     }
 
-    /// The 3x3 window around padded index `i` as a 9-bit index (NW N NE /
-    /// W C E / SW S SE from bit 0), read as three 4-byte loads.
+    /// The 3x3 window around bit `i` as a 9-bit index (NW N NE / W C E /
+    /// SW S SE from bit 0): three 16-bit reads, one per row.
     #[inline(always)]
     fn window(&self, i: usize) -> usize {
-        let row = |start: usize| {
-            let p = &self.pixels;
-            let bytes = u32::from_le_bytes([p[start], p[start + 1], p[start + 2], p[start + 3]]);
-            // Gathers bit 0 of bytes 0, 1 and 2 into bits 14, 15 and 16:
-            // the three partial products land on distinct bits, so no carries.
-            (((bytes & 0x0001_0101).wrapping_mul(0x4081) >> 14) & 7) as usize
-        };
-        row(i - 1 - self.stride) | row(i - 1) << 3 | row(i - 1 + self.stride) << 6
+        let left = i - 1;
+        let (byte, shift) = (left / 8, left % 8);
+        let p = &self.foreground;
+        let row = |k: usize| (usize::from(u16::from_le_bytes([p[k], p[k + 1]])) >> shift) & 7;
+        row(byte - self.stride) | row(byte) << 3 | row(byte + self.stride) << 6
     }
 
-    fn into_mask(self, width: usize, height: usize) -> Mask {
-        let mut mask = Mask::new(width, height);
-        for (y, row) in mask.data.chunks_exact_mut(width).enumerate() {
-            let start = (y + 1) * self.stride + 1;
-            for (dst, &src) in row.iter_mut().zip(&self.pixels[start..start + width]) {
-                *dst = src & FOREGROUND != 0;
+    /// The pixels of byte `byte` (not in the top or bottom frame row) with
+    /// a background 4-neighbour.
+    fn boundary_bits(&self, byte: usize) -> u8 {
+        let p = &self.foreground;
+        let centre = p[byte];
+        if centre == 0 {
+            return 0;
+        }
+        let west = centre << 1 | p[byte - 1] >> 7;
+        let east = centre >> 1 | p[byte + 1] << 7;
+        centre & !(p[byte - self.stride] & p[byte + self.stride] & west & east)
+    }
+
+    /// Queues the foreground neighbours of bit `i` that are not queued yet,
+    /// three bits per row at once.
+    #[inline(always)]
+    fn queue_neighbours(&mut self, i: usize, next: &mut WorkList) {
+        let left = i - 1;
+        let (byte, shift) = (left / 8, left % 8);
+        for k in [byte - self.stride, byte, byte + self.stride] {
+            let (f, q) = (&self.foreground, &mut self.queued);
+            let pixels = u16::from_le_bytes([f[k], f[k + 1]]);
+            let queued = u16::from_le_bytes([q[k], q[k + 1]]);
+            let waiting = (pixels & !queued) >> shift & 7;
+            let [low, high] = (queued | waiting << shift).to_le_bytes();
+            q[k] = low;
+            q[k + 1] = high;
+            let first = k * 8 + shift;
+            next.push_if(first, waiting & 1 != 0);
+            next.push_if(first + 1, waiting & 2 != 0);
+            next.push_if(first + 2, waiting & 4 != 0);
+        }
+    }
+
+    #[inline(always)]
+    fn set_queued(&mut self, i: usize) {
+        self.queued[i / 8] |= 1 << (i % 8);
+    }
+
+    #[inline(always)]
+    fn clear_queued_if(&mut self, i: usize, condition: bool) {
+        self.queued[i / 8] &= !(u8::from(condition) << (i % 8));
+    }
+
+    #[inline(always)]
+    fn delete(&mut self, i: usize) {
+        self.foreground[i / 8] &= !(1 << (i % 8));
+        self.queued[i / 8] &= !(1 << (i % 8));
+    }
+
+    /// Unpacks into a mask; only the set bits are visited, skeletons are sparse.
+    fn into_mask(self) -> Mask {
+        let mut mask = Mask::new(self.width, self.height);
+        for y in 0..self.height {
+            let row = &self.foreground[(y + 1) * self.stride + 1..(y + 2) * self.stride];
+            for (k, &byte) in row.iter().enumerate() {
+                let mut bits = byte;
+                while bits != 0 {
+                    let x = k * 8 + bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    mask.data[y * self.width + x] = true;
+                }
             }
         }
         mask
