@@ -4,6 +4,10 @@
 //! else — the command line, overlays, ROS 2, rosbag replay and calibration —
 //! is an adapter around it.
 
+pub mod calibration;
 pub mod cli;
 pub mod detector;
+pub mod interfaces;
+pub mod overlay;
+pub mod ros;
 pub mod synth;
