@@ -1,6 +1,6 @@
 //! The `fiber-ends` command line: one module per subcommand.
 //!
-//! A subcommand is a `clap::Args` struct with a `run(&self) -> Result<ExitCode, CliError>`;
+//! A subcommand is a `clap::Args` struct and a `run(args) -> Result<(), String>`;
 //! adding one means a variant in [`Command`] and a line in [`run`].
 
 pub mod calibrate;
@@ -67,8 +67,12 @@ pub fn run(cli: Cli) -> ExitCode {
         Command::Calibrate(args) => calibrate::run(args)
             .map(|()| ExitCode::SUCCESS)
             .map_err(|e| CliError::Other(e.to_string())),
-        Command::Synth(args) => args.run(),
-        Command::Evaluate(args) => args.run(),
+        Command::Synth(args) => synth::run(args)
+            .map(|()| ExitCode::SUCCESS)
+            .map_err(CliError::Other),
+        Command::Evaluate(args) => evaluate::run(args)
+            .map(|()| ExitCode::SUCCESS)
+            .map_err(CliError::Other),
         Command::Replay(args) => replay::run(args)
             .map(|_| ExitCode::SUCCESS)
             .map_err(|e| CliError::Other(format!("error: {e}"))),

@@ -2,11 +2,9 @@
 
 use std::fs;
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 use clap::Args;
 
-use super::CliError;
 use crate::synth::dataset::{save_gray_png, save_rgb_png, save_truth};
 use crate::synth::{file_stem, generate, generate_rgb, Scenario, SynthParams};
 
@@ -45,30 +43,30 @@ pub struct SynthArgs {
     pub name: Option<String>,
 }
 
+pub fn run(args: SynthArgs) -> Result<(), String> {
+    args.run()
+}
+
 impl SynthArgs {
-    pub fn run(&self) -> Result<ExitCode, CliError> {
-        let scenarios = Scenario::parse_list(&self.scenario)?;
+    fn run(&self) -> Result<(), String> {
+        let scenarios = Scenario::parse_list(&self.scenario).map_err(|e| e.to_string())?;
         let params = SynthParams {
             width: self.width,
             height: self.height,
             um_per_px: self.um_per_px,
             bit_depth: self.bit_depth,
         };
-        params.validate()?;
+        params.validate().map_err(|e| e.to_string())?;
         if let Some(name) = &self.name {
             if scenarios.len() != 1 || self.n != 1 {
-                return Err(CliError::Other(
-                    "--name needs a single scenario and --n 1".to_string(),
-                ));
+                return Err("--name needs a single scenario and --n 1".to_string());
             }
             if name.is_empty() || name.contains(['/', '\\']) {
-                return Err(CliError::Other(format!(
-                    "--name {name:?} is not a plain file name"
-                )));
+                return Err(format!("--name {name:?} is not a plain file name"));
             }
         }
         fs::create_dir_all(&self.out)
-            .map_err(|e| CliError::Other(format!("cannot create {}: {e}", self.out.display())))?;
+            .map_err(|e| format!("{}: cannot create directory: {e}", self.out.display()))?;
         let mut written = 0usize;
         for &scenario in &scenarios {
             for index in self.first..self.first.saturating_add(self.n) {
@@ -79,19 +77,21 @@ impl SynthArgs {
                 let png = self.out.join(format!("{stem}.png"));
                 let json = self.out.join(format!("{stem}.json"));
                 let truth = if self.rgb {
-                    let (image, truth) = generate_rgb(scenario, self.seed, index, &params)?;
-                    save_rgb_png(&png, &image)?;
+                    let (image, truth) = generate_rgb(scenario, self.seed, index, &params)
+                        .map_err(|e| e.to_string())?;
+                    save_rgb_png(&png, &image).map_err(|e| e.to_string())?;
                     truth
                 } else {
-                    let made = generate(scenario, self.seed, index, &params)?;
-                    save_gray_png(&png, &made.image)?;
+                    let made =
+                        generate(scenario, self.seed, index, &params).map_err(|e| e.to_string())?;
+                    save_gray_png(&png, &made.image).map_err(|e| e.to_string())?;
                     made.truth
                 };
-                save_truth(&json, &truth)?;
+                save_truth(&json, &truth).map_err(|e| e.to_string())?;
                 written += 1;
             }
         }
         eprintln!("wrote {written} images to {}", self.out.display());
-        Ok(ExitCode::SUCCESS)
+        Ok(())
     }
 }

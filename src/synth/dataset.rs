@@ -5,11 +5,12 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use image::codecs::png::{CompressionType, FilterType, PngEncoder};
-use image::{DynamicImage, ExtendedColorType, ImageEncoder};
+use image::{ExtendedColorType, ImageEncoder};
 
 use super::truth::ImageTruth;
 use super::RgbImage;
 use crate::detector::GrayImage;
+use crate::interfaces::image_convert::dynamic_to_gray;
 
 /// Why a synthetic set could not be read or written.
 #[derive(Debug, thiserror::Error)]
@@ -39,8 +40,6 @@ pub enum DatasetError {
         truth_w: usize,
         truth_h: usize,
     },
-    #[error("{path}: {reason}")]
-    Invalid { path: PathBuf, reason: String },
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> DatasetError + '_ {
@@ -131,8 +130,7 @@ pub fn truth_to_json(truth: &ImageTruth) -> Result<String, serde_json::Error> {
     Ok(out)
 }
 
-/// Reads an image file as the detector's input: 8-bit and 16-bit gray as
-/// they are, anything else (RGB, palette, alpha) converted to 8-bit luma.
+/// Reads an image file as the detector's input, converted as `detect` converts it.
 pub fn load_gray(path: &Path) -> Result<GrayImage, DatasetError> {
     let decoded = image::ImageReader::open(path)
         .map_err(io_err(path))?
@@ -140,16 +138,7 @@ pub fn load_gray(path: &Path) -> Result<GrayImage, DatasetError> {
         .map_err(io_err(path))?
         .decode()
         .map_err(encode_err(path))?;
-    let (w, h) = (decoded.width() as usize, decoded.height() as usize);
-    let result = match decoded {
-        DynamicImage::ImageLuma16(buf) => GrayImage::from_u16(w, h, buf.into_raw()),
-        DynamicImage::ImageLuma8(buf) => GrayImage::from_u8(w, h, buf.into_raw()),
-        other => GrayImage::from_u8(w, h, other.to_luma8().into_raw()),
-    };
-    result.map_err(|e| DatasetError::Invalid {
-        path: path.to_path_buf(),
-        reason: e.to_string(),
-    })
+    Ok(dynamic_to_gray(decoded))
 }
 
 /// Reads a ground-truth JSON file.
