@@ -717,3 +717,111 @@ fn a_calibration_file_that_does_not_load_leaves_the_node_uncalibrated_and_says_s
     );
     node.assert_alive();
 }
+
+#[test]
+fn set_calibration_through_the_service_moves_the_published_ends_and_persists_atomically() {
+    use fiber_ends::calibration::{backup_path, CalibrationSet};
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("calibration.yaml");
+    std::fs::copy(
+        support::repo_root().join("launch-config/calibration.example.yaml"),
+        &file,
+    )
+    .unwrap();
+    let arg = format!("calibration_file:={}", file.display());
+    let mut node = NodeRun::start(11, &["-p", &arg, "-p", "allow_calibration_updates:=true"]);
+    let png = test_image("dry_straight_1600x1200.png", false, node.dir());
+    let spec = raw_frame(&png, "mono8", node.dir());
+
+    // A similarity: 4 um/px, image y down = table y up, pixel (0, 0) at (0.03, 0.04).
+    let (scale, origin) = (4e-6, [0.03, 0.04]);
+    let pixels = [
+        [100.0, 100.0],
+        [1500.0, 150.0],
+        [800.0, 1100.0],
+        [250.0, 950.0],
+        [1300.0, 600.0],
+    ];
+    let table: Vec<[f64; 3]> = pixels
+        .iter()
+        .map(|p| [origin[0] + p[0] * scale, origin[1] - p[1] * scale, 0.0])
+        .collect();
+    let requests = node.dir().join("calibration.json");
+    std::fs::write(
+        &requests,
+        serde_json::json!([
+            {"service": "set", "pixels": pixels, "table_points": table, "model": "similarity",
+             "name": "bench_4um", "persist": true},
+            {"service": "set", "pixels": &pixels[..1], "table_points": &table[..1], "model": "similarity",
+             "name": "too_few", "persist": true},
+            {"service": "get"},
+        ])
+        .to_string(),
+    )
+    .unwrap();
+    let events = node.peer(&["calibration", requests.to_str().unwrap()]);
+    let responses: Vec<&Value> = events.iter().filter(|e| e["event"] == "response").collect();
+    assert_eq!(responses[0]["success"], true, "{}", responses[0]);
+    assert!(responses[0]["max_residual_px"].as_f64().unwrap() < 2.0);
+    assert_eq!(
+        responses[1]["success"], false,
+        "one point cannot fit a similarity"
+    );
+    assert_eq!(responses[2]["name"], "bench_4um");
+    assert_eq!(responses[2]["model"], "similarity");
+
+    // Saved atomically with a backup, and the saved file loads with the new calibration active.
+    let saved = CalibrationSet::load(&file).unwrap();
+    assert_eq!(saved.active_name(), Some("bench_4um"));
+    assert!(backup_path(&file).exists());
+    let cal = saved.get(None).unwrap();
+
+    let events = node.peer(&["roundtrip", spec.to_str().unwrap(), "--stamp-sec", "9000"]);
+    let result = event(&events, "result");
+    assert_eq!(result["frame_id"], "xy_table");
+    let fibers = result["fibers"].as_array().unwrap();
+    assert!(!fibers.is_empty());
+    for f in fibers {
+        let px = [
+            f["ends_px"][0][0].as_f64().unwrap(),
+            f["ends_px"][0][1].as_f64().unwrap(),
+        ];
+        let want = cal.pixel_to_frame(px, "xy_table", None).unwrap();
+        assert!(
+            (f["ends"][0][0].as_f64().unwrap() - want[0]).abs() < 1e-12,
+            "{f}"
+        );
+        assert!(
+            (f["ends"][0][1].as_f64().unwrap() - want[1]).abs() < 1e-12,
+            "{f}"
+        );
+    }
+    node.assert_alive();
+}
+
+#[test]
+fn set_calibration_is_refused_unless_updates_are_allowed() {
+    let example = support::repo_root().join("launch-config/calibration.example.yaml");
+    let arg = format!("calibration_file:={}", example.display());
+    let mut node = NodeRun::start(12, &["-p", &arg]);
+    let requests = node.dir().join("calibration.json");
+    std::fs::write(
+        &requests,
+        r#"[{"service": "set", "pixels": [[0,0],[100,0],[0,100]], "table_points": [[0,0,0],[0.001,0,0],[0,0.001,0]],
+             "model": "affine", "name": "x", "persist": false},
+            {"service": "get"}]"#,
+    )
+    .unwrap();
+    let events = node.peer(&["calibration", requests.to_str().unwrap()]);
+    let responses: Vec<&Value> = events.iter().filter(|e| e["event"] == "response").collect();
+    assert_eq!(responses[0]["success"], false);
+    assert!(responses[0]["message"]
+        .as_str()
+        .unwrap()
+        .contains("allow_calibration_updates"));
+    assert_eq!(
+        responses[1]["name"], "zoom_1x",
+        "the active calibration is unchanged"
+    );
+    node.assert_alive();
+}
