@@ -105,6 +105,10 @@ pub fn flag_bit(flag: FiberFlag) -> u32 {
     match flag {
         FiberFlag::TouchesBorder => Fiber::TOUCHES_BORDER,
         FiberFlag::SingleEndpoint => Fiber::SINGLE_ENDPOINT,
+        FiberFlag::Entangled => Fiber::ENTANGLED,
+        FiberFlag::Crossing => Fiber::CROSSING,
+        // The message has no bit for which end is cut; a border end always touches the border.
+        FiberFlag::BorderEnd => Fiber::TOUCHES_BORDER,
     }
 }
 
@@ -206,6 +210,7 @@ mod tests {
             },
             flags,
             skeleton_px: vec![],
+            ..detector::Fiber::default()
         }
     }
 
