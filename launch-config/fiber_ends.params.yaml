@@ -43,9 +43,6 @@
     calibration_file: ""
     # Named calibration within the file (e.g. a zoom setting); empty = the file's default.
     calibration_name: ""
-    # Whether /fiber_ends/set_calibration may fit and activate (and, with persist,
-    # write) a calibration at run time. Keep false on production cells.
-    allow_calibration_updates: false
     # The XY table's current position [x, y, z] in meters (table frame); [] = the
     # calibration's reference position. Published ends follow the table's moves.
     table_position: []

@@ -3,12 +3,9 @@
 
 use std::sync::Arc;
 
-use crate::calibration::{fit, Calibration, CalibrationSet, FitOptions, Model, Setup};
+use crate::calibration::{Calibration, CalibrationSet};
 use crate::interfaces::endpoints::{MapError, PixelMapper};
-use crate::interfaces::{
-    GetCalibrationRequest, GetCalibrationResponse, Point, SetCalibrationRequest,
-    SetCalibrationResponse,
-};
+use crate::interfaces::Point;
 
 use super::params::NodeSettings;
 
@@ -17,8 +14,8 @@ use super::params::NodeSettings;
 pub struct ActiveCalibration {
     pub calibration: Arc<Calibration>,
     pub name: String,
-    /// The whole file (all named calibrations), for switching and updates.
-    pub set: Arc<CalibrationSet>,
+    /// Every calibration name in the file.
+    pub available: Vec<String>,
 }
 
 /// Loads the calibration the settings name; `Ok(None)` when no file is set.
@@ -46,7 +43,7 @@ pub fn load_calibration(settings: &NodeSettings) -> Result<Option<ActiveCalibrat
     Ok(Some(ActiveCalibration {
         calibration: Arc::new(calibration),
         name,
-        set: Arc::new(set),
+        available: set.names(),
     }))
 }
 
@@ -116,174 +113,6 @@ impl PixelMapper for CalibratedMapper {
             .unwrap_or(self.active.calibration.spec().reference_table_position);
         Point::new(p[0], p[1], p[2])
     }
-}
-
-/// Answers GetCalibration: the active calibration, or a named one of the file.
-pub fn get_calibration(
-    active: Option<&ActiveCalibration>,
-    request: &GetCalibrationRequest,
-) -> GetCalibrationResponse {
-    let refuse = |message: String| GetCalibrationResponse {
-        success: false,
-        message,
-        rms_residual_px: f64::NAN,
-        rms_residual_um: f64::NAN,
-        ..Default::default()
-    };
-    let Some(active) = active else {
-        return refuse(
-            "no calibration is loaded (calibration_file is empty or did not load)".into(),
-        );
-    };
-    let (name, calibration) = if request.name.is_empty() {
-        (active.name.clone(), active.calibration.as_ref())
-    } else {
-        match active.set.get(Some(&request.name)) {
-            Ok(c) => (request.name.clone(), c),
-            Err(e) => return refuse(e.to_string()),
-        }
-    };
-    let m = calibration.pixel_to_table_matrix();
-    let spec = calibration.spec();
-    GetCalibrationResponse {
-        success: true,
-        message: if name == active.name {
-            format!("`{name}` is the active calibration")
-        } else {
-            format!("`{name}` is in the file; `{}` is active", active.name)
-        },
-        name,
-        model: calibration.model().to_string(),
-        pixel_to_table: std::array::from_fn(|i| m[(i / 3, i % 3)]),
-        table_z: spec.table_height,
-        gripper_frames: calibration
-            .gripper_frames()
-            .iter()
-            .map(|g| g.name.clone())
-            .collect(),
-        available: active.set.names(),
-        rms_residual_px: spec.fit.as_ref().map_or(f64::NAN, |f| f.rms_px),
-        rms_residual_um: spec.fit.as_ref().map_or(f64::NAN, |f| f.rms_um),
-    }
-}
-
-/// Fits the request's correspondences and, when that passes every check, returns
-/// the calibration to activate (written to `file` first when `persist`). Any
-/// failure leaves the active calibration as it is.
-pub fn set_calibration(
-    current: Option<&ActiveCalibration>,
-    settings: &NodeSettings,
-    request: &SetCalibrationRequest,
-) -> (SetCalibrationResponse, Option<ActiveCalibration>) {
-    let refuse = |message: String| {
-        (
-            SetCalibrationResponse {
-                success: false,
-                message,
-                rms_residual_px: f64::NAN,
-                max_residual_px: f64::NAN,
-                rms_residual_um: f64::NAN,
-                max_residual_um: f64::NAN,
-                outliers: vec![],
-            },
-            None,
-        )
-    };
-    if !settings.allow_calibration_updates {
-        return refuse(
-            "calibration updates are disabled (parameter allow_calibration_updates)".into(),
-        );
-    }
-    if request.pixels.len() != request.table_points.len() {
-        return refuse(format!(
-            "{} pixels but {} table points: they must pair up",
-            request.pixels.len(),
-            request.table_points.len()
-        ));
-    }
-    let model: Model = match request.model.parse() {
-        Ok(m) => m,
-        Err(e) => return refuse(e.to_string()),
-    };
-    if request.name.is_empty() {
-        return refuse("the calibration needs a name".into());
-    }
-    if request.persist && settings.calibration_file.is_empty() {
-        return refuse("persist requested but no calibration_file is set".into());
-    }
-    let empty = CalibrationSet::default();
-    let set = current.map_or(&empty, |a| a.set.as_ref());
-    // The new fit keeps the setup (frames, lens, table height) of the calibration it
-    // replaces, or of the active one.
-    let mut setup: Setup = match (set.get(Some(&request.name)), set.get(None)) {
-        (Ok(same), _) => same.spec().setup(),
-        (Err(_), Ok(active)) => active.spec().setup(),
-        _ => Setup::default(),
-    };
-    let heights: Vec<f64> = request.table_points.iter().map(|p| p.z).collect();
-    if let Some(&z) = heights.first() {
-        if heights.iter().any(|&h| h != z) || !z.is_finite() {
-            return refuse(
-                "all table points must have the same, finite z (the table height)".into(),
-            );
-        }
-        setup.table_height = z;
-    }
-    let correspondences: Vec<([f64; 2], [f64; 2])> = request
-        .pixels
-        .iter()
-        .zip(&request.table_points)
-        .map(|(p, t)| ([p.x, p.y], [t.x, t.y]))
-        .collect();
-    let options = FitOptions {
-        setup,
-        limits: set.limits().clone(),
-        ransac: None,
-        handedness: Default::default(),
-    };
-    let report = match fit(&correspondences, model, &options) {
-        Ok(r) => r,
-        Err(e) => return refuse(e.to_string()),
-    };
-    if !report.calibration.frames().contains(&settings.output_frame) {
-        return refuse(format!(
-            "output_frame `{}` is not a frame of the new calibration",
-            settings.output_frame
-        ));
-    }
-    let next = match set.updated(&request.name, &report.calibration, true) {
-        Ok(n) => n,
-        Err(e) => return refuse(e.to_string()),
-    };
-    if request.persist {
-        if let Err(e) = next.save_atomic(&settings.calibration_file) {
-            return refuse(format!("not activated: {e}"));
-        }
-    }
-    let response = SetCalibrationResponse {
-        success: true,
-        message: format!(
-            "`{}` ({model}) fitted to {} points and active{}",
-            request.name,
-            report.inliers(),
-            if request.persist {
-                ", saved"
-            } else {
-                " (not saved)"
-            }
-        ),
-        rms_residual_px: report.rms_px,
-        max_residual_px: report.max_px,
-        rms_residual_um: report.rms_um,
-        max_residual_um: report.max_um,
-        outliers: report.outliers.iter().map(|&i| i as u32).collect(),
-    };
-    let active = ActiveCalibration {
-        calibration: Arc::new(report.calibration),
-        name: request.name.clone(),
-        set: Arc::new(next),
-    };
-    (response, Some(active))
 }
 
 #[cfg(test)]
@@ -374,135 +203,5 @@ mod tests {
         assert!(load_calibration(&NodeSettings::default())
             .unwrap()
             .is_none());
-    }
-
-    fn grid(scale: f64, offset: [f64; 2]) -> SetCalibrationRequest {
-        let mut req = SetCalibrationRequest {
-            model: "similarity".into(),
-            name: "zoom_test".into(),
-            ..Default::default()
-        };
-        for (x, y) in [
-            (100.0, 100.0),
-            (1500.0, 120.0),
-            (800.0, 1100.0),
-            (200.0, 900.0),
-            (1300.0, 700.0),
-        ] {
-            req.pixels.push(Point::new(x, y, 0.0));
-            req.table_points.push(Point::new(
-                offset[0] + x * scale,
-                offset[1] - y * scale,
-                0.0,
-            ));
-        }
-        req
-    }
-
-    #[test]
-    fn set_calibration_fits_activates_and_reports_residuals() {
-        // Without a file the fit starts from the default setup (no lens model), so
-        // exact similarity data must fit exactly.
-        let bare = NodeSettings::default()
-            .with_param("allow_calibration_updates", &ParameterValue::Boolean(true))
-            .unwrap();
-        let (resp, next) = set_calibration(None, &bare, &grid(5e-6, [0.01, 0.02]));
-        assert!(resp.success, "{}", resp.message);
-        assert!(
-            resp.rms_residual_px < 1e-6 && resp.max_residual_um < 1e-3,
-            "{resp:?}"
-        );
-        let next = next.unwrap();
-        assert_eq!(next.name, "zoom_test");
-        let p = CalibratedMapper::new(next.clone(), &bare)
-            .map([800.0, 600.0], "")
-            .unwrap();
-        assert!((p.x - (0.01 + 800.0 * 5e-6)).abs() < 1e-9);
-        assert!((p.y - (0.02 - 600.0 * 5e-6)).abs() < 1e-9);
-        let got = get_calibration(Some(&next), &GetCalibrationRequest::default());
-        assert!(got.success && got.name == "zoom_test" && got.model == "similarity");
-
-        // With the example file the new fit joins the file's other calibrations
-        // (and keeps the active one's lens model, hence non-zero residuals).
-        let s = settings(&[("allow_calibration_updates", ParameterValue::Boolean(true))]);
-        let active = load_calibration(&s).unwrap();
-        let (resp, next) = set_calibration(active.as_ref(), &s, &grid(5e-6, [0.01, 0.02]));
-        assert!(resp.success, "{}", resp.message);
-        assert!(
-            resp.max_residual_px.is_finite() && resp.max_residual_px < 2.0,
-            "{resp:?}"
-        );
-        let names = next.unwrap().set.names();
-        assert!(names.contains(&"zoom_3x".to_string()) && names.contains(&"zoom_test".to_string()));
-    }
-
-    #[test]
-    fn set_calibration_refusals_keep_the_active_calibration() {
-        let off = settings(&[]);
-        let active = load_calibration(&off).unwrap();
-        let (resp, next) = set_calibration(active.as_ref(), &off, &grid(5e-6, [0.0, 0.0]));
-        assert!(
-            !resp.success && resp.message.contains("allow_calibration_updates") && next.is_none()
-        );
-
-        let on = settings(&[("allow_calibration_updates", ParameterValue::Boolean(true))]);
-        let mut too_few = grid(5e-6, [0.0, 0.0]);
-        too_few.model = "homography".into();
-        too_few.pixels.truncate(3);
-        too_few.table_points.truncate(3);
-        let mut unpaired = grid(5e-6, [0.0, 0.0]);
-        unpaired.table_points.pop();
-        let mut nan = grid(5e-6, [0.0, 0.0]);
-        nan.pixels[1].x = f64::NAN;
-        let mut bad_model = grid(5e-6, [0.0, 0.0]);
-        bad_model.model = "spline".into();
-        let absurd_scale = grid(1.0, [0.0, 0.0]);
-        let mut collinear = grid(5e-6, [0.0, 0.0]);
-        for (i, p) in collinear.pixels.iter_mut().enumerate() {
-            *p = Point::new(100.0 * i as f64, 100.0 * i as f64, 0.0);
-        }
-        for (i, t) in collinear.table_points.iter_mut().enumerate() {
-            *t = Point::new(5e-4 * i as f64, 5e-4 * i as f64, 0.0);
-        }
-        for (what, req) in [
-            ("too few", too_few),
-            ("unpaired", unpaired),
-            ("nan", nan),
-            ("model", bad_model),
-            ("scale", absurd_scale),
-            ("collinear", collinear),
-        ] {
-            let (resp, next) = set_calibration(active.as_ref(), &on, &req);
-            assert!(!resp.success, "{what} accepted: {resp:?}");
-            assert!(next.is_none() && !resp.message.is_empty(), "{what}");
-        }
-        let mut persist = grid(5e-6, [0.0, 0.0]);
-        persist.persist = true;
-        let no_file = NodeSettings::default()
-            .with_param("allow_calibration_updates", &ParameterValue::Boolean(true))
-            .unwrap();
-        let (resp, _) = set_calibration(None, &no_file, &persist);
-        assert!(!resp.success && resp.message.contains("calibration_file"));
-    }
-
-    #[test]
-    fn get_calibration_without_one_or_unknown_name_fails() {
-        assert!(!get_calibration(None, &GetCalibrationRequest::default()).success);
-        let s = settings(&[]);
-        let active = load_calibration(&s).unwrap();
-        let r = get_calibration(
-            active.as_ref(),
-            &GetCalibrationRequest {
-                name: "zoom_99x".into(),
-            },
-        );
-        assert!(!r.success && r.message.contains("zoom_99x"));
-        let r = get_calibration(
-            active.as_ref(),
-            &GetCalibrationRequest {
-                name: "zoom_3x".into(),
-            },
-        );
-        assert!(r.success && r.message.contains("zoom_1x"));
     }
 }

@@ -18,15 +18,12 @@ use crate::interfaces::endpoints::{endpoints_message, FrameCounters, PixelMapper
 use crate::interfaces::fiber_ends_msgs::services;
 use crate::interfaces::image_convert::{compressed_to_gray, image_to_gray, ConvertLimits};
 use crate::interfaces::{
-    CompressedImage, FiberEndpoints, GetCalibrationRequest, GetCalibrationResponse, Header, Image,
-    PixelToStageRequest, PixelToStageResponse, RosMessage, RosTypeName, SetCalibrationRequest,
-    SetCalibrationResponse,
+    CompressedImage, FiberEndpoints, Header, Image, PixelToStageRequest, PixelToStageResponse,
+    RosMessage, RosTypeName,
 };
 
 use super::args::{self, ParamSource, RosArgs};
-use super::calibrated::{
-    get_calibration, load_calibration, set_calibration, ActiveCalibration, CalibratedMapper,
-};
+use super::calibrated::{load_calibration, ActiveCalibration, CalibratedMapper};
 use super::frames::{Frame, IncomingImage, LatestFrame};
 use super::logging::{Level, Logger};
 use super::params::{params_from_yaml, NodeSettings, START_UP_ONLY};
@@ -196,13 +193,7 @@ pub fn run(argv: &[String]) -> ExitCode {
     }
 }
 
-/// Names of the calibration services (remappable with `-r`).
-pub const SET_CALIBRATION_SERVICE: &str = "/fiber_ends/set_calibration";
-pub const GET_CALIBRATION_SERVICE: &str = "/fiber_ends/get_calibration";
-
 struct Topics {
-    set_calibration: String,
-    get_calibration: String,
     image: String,
     compressed: String,
     endpoints: String,
@@ -231,8 +222,6 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
         endpoints: remap(&settings.endpoints_topic),
         debug_image: remap(&settings.debug_image_topic),
         pixel_to_stage: remap(&settings.pixel_to_stage_service),
-        set_calibration: remap(SET_CALIBRATION_SERVICE),
-        get_calibration: remap(GET_CALIBRATION_SERVICE),
     };
 
     let domain_id = env_domain_id()?;
@@ -349,7 +338,6 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
         .map_err(|e| format!("publisher {}: {e:?}", topics.debug_image))?;
 
     start_pixel_to_stage(&mut node, &topics, &shared, &log)?;
-    start_calibration_services(&mut node, &topics, &shared, &log)?;
 
     log.info(&format!(
         "{fqn} ready on domain {domain_id}{}: images {}{}, endpoints {}, service {}",
@@ -523,94 +511,6 @@ fn start_pixel_to_stage(
         })
         .map_err(|e| e.to_string())?;
     Ok(())
-}
-
-fn service_qos() -> QosProfile {
-    QosProfile::publisher_default()
-        .reliability_reliable(WhenFull::DEFAULT)
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 10 })
-}
-
-/// Serves `name` on its own thread: `answer` turns each request into a response.
-fn serve<Req, Resp>(
-    node: &mut Node,
-    name: &str,
-    service: RosTypeName,
-    log: &Arc<Logger>,
-    answer: impl Fn(Req) -> Resp + Send + 'static,
-) -> Result<(), String>
-where
-    Req: ros2_client::Message + Clone + Send + 'static,
-    Resp: ros2_client::Message + Send + 'static,
-{
-    let server = node
-        .create_server::<Req, Resp>(
-            ServiceMapping::Enhanced,
-            &ros_name(name)?,
-            &ServiceTypeName::new(service.package, service.name),
-            service_qos(),
-            service_qos(),
-        )
-        .map_err(|e| format!("service {name}: {e:?}"))?;
-    let (log, name) = (log.clone(), name.to_string());
-    std::thread::Builder::new()
-        .name(format!("service {name}"))
-        .spawn(move || loop {
-            match block_on(server.async_receive_request()) {
-                Ok((id, request)) => {
-                    if let Err(e) = server.send_response(id, answer(request)) {
-                        log.warn(&format!("{name}: cannot send the response: {e:?}"));
-                    }
-                }
-                Err(e) => {
-                    log.warn(&format!("{name}: cannot read a request: {e:?}"));
-                    std::thread::sleep(Duration::from_millis(10));
-                }
-            }
-        })
-        .map_err(|e| e.to_string())?;
-    Ok(())
-}
-
-fn start_calibration_services(
-    node: &mut Node,
-    topics: &Topics,
-    shared: &Shared<NodeState>,
-    log: &Arc<Logger>,
-) -> Result<(), String> {
-    let state = shared.clone();
-    serve(
-        node,
-        &topics.get_calibration,
-        services::GET_CALIBRATION,
-        log,
-        move |request: GetCalibrationRequest| -> GetCalibrationResponse {
-            get_calibration(lock(&state).calibration.as_ref(), &request)
-        },
-    )?;
-    let (state, set_log) = (shared.clone(), log.clone());
-    serve(
-        node,
-        &topics.set_calibration,
-        services::SET_CALIBRATION,
-        log,
-        move |request: SetCalibrationRequest| -> SetCalibrationResponse {
-            let mut state = lock(&state);
-            let (response, next) =
-                set_calibration(state.calibration.as_ref(), &state.settings, &request);
-            match next {
-                Some(active) => {
-                    set_log.info(&format!("set_calibration: {}", response.message));
-                    // The parameter `calibration_name` keeps its value: it names what is
-                    // loaded at start-up or by a parameter set; get_calibration tells the active one.
-                    state.calibration = Some(active);
-                }
-                None => set_log.warn(&format!("set_calibration refused: {}", response.message)),
-            }
-            response
-        },
-    )
 }
 
 fn describe(header: &Header) -> String {

@@ -35,8 +35,6 @@ pub struct NodeSettings {
     pub output_frame: String,
     /// Calibration file; empty = none (ends in `camera_pixels_scaled`).
     pub calibration_file: String,
-    /// Whether the set_calibration service may change the calibration.
-    pub allow_calibration_updates: bool,
     /// Calibration in the file to use; empty = the file's default.
     pub calibration_name: String,
     /// The XY table's current position (x, y, z meters, table frame); empty: the
@@ -62,7 +60,6 @@ impl Default for NodeSettings {
             output_frame: "xy_table".into(),
             calibration_file: String::new(),
             calibration_name: String::new(),
-            allow_calibration_updates: false,
             table_position: Vec::new(),
             meters_per_pixel: 1.0e-6,
             max_image_pixels: crate::interfaces::image_convert::ConvertLimits::DEFAULT_MAX_PIXELS
@@ -177,10 +174,6 @@ impl NodeSettings {
             ("calibration_file".into(), s(&self.calibration_file)),
             ("calibration_name".into(), s(&self.calibration_name)),
             (
-                "allow_calibration_updates".into(),
-                ParameterValue::Boolean(self.allow_calibration_updates),
-            ),
-            (
                 "table_position".into(),
                 ParameterValue::DoubleArray(self.table_position.clone()),
             ),
@@ -259,7 +252,6 @@ impl NodeSettings {
             },
             "calibration_file" => next.calibration_file = want_string(value)?,
             "calibration_name" => next.calibration_name = want_string(value)?,
-            "allow_calibration_updates" => next.allow_calibration_updates = want_bool(value)?,
             "table_position" => {
                 let v: Vec<f64> = match value {
                     ParameterValue::DoubleArray(v) => v.clone(),

@@ -211,39 +211,6 @@ def pixel_to_stage(node, args):
     return 0
 
 
-def calibration_services(node, args):
-    from fiber_ends_msgs.srv import GetCalibration, SetCalibration
-
-    with open(args.requests) as f:
-        requests = json.load(f)
-    clients = {"set": node.create_client(SetCalibration, "/fiber_ends/set_calibration"),
-               "get": node.create_client(GetCalibration, "/fiber_ends/get_calibration")}
-    for c in clients.values():
-        if not c.wait_for_service(timeout_sec=args.timeout):
-            emit(event="timeout", what="calibration services")
-            return 1
-    for r in requests:
-        if r["service"] == "set":
-            req = SetCalibration.Request()
-            req.pixels = [Point(x=float(x), y=float(y), z=0.0) for x, y in r["pixels"]]
-            req.table_points = [Point(x=float(x), y=float(y), z=float(z)) for x, y, z in r["table_points"]]
-            req.model, req.name, req.persist = r["model"], r["name"], r["persist"]
-        else:
-            req = GetCalibration.Request()
-            req.name = r.get("name", "")
-        future = clients[r["service"]].call_async(req)
-        rclpy.spin_until_future_complete(node, future, timeout_sec=args.timeout)
-        if not future.done():
-            emit(event="timeout", what="response")
-            return 1
-        resp = future.result()
-        out = {name: getattr(resp, name) for name in resp.get_fields_and_field_types()}
-        emit(event="response", service=r["service"],
-             **{k: (list(v) if not isinstance(v, (bool, int, float, str)) else nan_to_none(v))
-                for k, v in out.items()})
-    return 0
-
-
 def plain(parameter_value):
     """A ParameterValue message as a JSON-able Python value."""
     from rclpy.parameter import parameter_value_to_python
@@ -350,9 +317,6 @@ def main():
     s = sub.add_parser("pixel_to_stage")
     s.add_argument("requests")
     s.add_argument("--timeout", type=float, default=20.0)
-    s = sub.add_parser("calibration")
-    s.add_argument("requests", help="JSON list of {service: set|get, ...}")
-    s.add_argument("--timeout", type=float, default=20.0)
     s = sub.add_parser("params")
     s.add_argument("node_name")
     s.add_argument("--sets", default="[]", help="JSON list of [name, value]")
@@ -367,8 +331,7 @@ def main():
     node = Node("fiber_ends_test_peer")
     try:
         code = {"roundtrip": roundtrip, "listen": listen, "pixel_to_stage": pixel_to_stage,
-                "params": params, "malformed": malformed,
-                "calibration": calibration_services}[args.cmd](node, args)
+                "params": params, "malformed": malformed}[args.cmd](node, args)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
