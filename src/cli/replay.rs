@@ -29,7 +29,8 @@ pub const DEFAULT_METERS_PER_PIXEL: f64 = 1.0e-6;
 Results are written as they are produced: each JSONL line is flushed with its frame, and a \
 results bag gets one flushed MCAP chunk per frame with metadata.yaml renamed into place after \
 each. If the run is killed, the JSONL holds every finished frame and the results bag lacks only \
-its MCAP footer: `fiber-ends replay` reads such a bag as it is, other tools after `mcap recover`.
+its MCAP footer: this crate's bag reader (fiber_ends::bag) reads it as it is, other tools \
+after `mcap recover`.
 
 A corrupt image is skipped with a warning. Damaged or missing storage files and messages of \
 another type are reported with the file name; the frames before and after are still written, \
