@@ -11,3 +11,4 @@ pub mod detector;
 pub mod interfaces;
 pub mod overlay;
 pub mod ros;
+pub mod synth;

@@ -4,7 +4,7 @@ use super::endpoints::skeletons_by_label;
 use super::pca::{fiber_ends_paper, EndRule};
 use super::segment::segment;
 use super::thinning::thin;
-use super::{Detection, DetectorConfig, Fiber, FiberFlag, GrayImage, Polarity};
+use super::{Detection, DetectorConfig, Fiber, FiberFlag, GrayImage, Method, Polarity};
 
 /// Finds the fibers in `image` and the two ends of each, as the paper does:
 /// background correction when `median_window` is set (3.5), Otsu, hole
@@ -29,6 +29,9 @@ use super::{Detection, DetectorConfig, Fiber, FiberFlag, GrayImage, Polarity};
 /// assert!(ends.iter().any(|e| e[0] < 15.0) && ends.iter().any(|e| e[0] > 45.0));
 /// ```
 pub fn detect(image: &GrayImage, config: &DetectorConfig) -> Detection {
+    if config.method == Method::Graph {
+        return super::graph::detect::detect_graph(image, config);
+    }
     let segmentation = segment(image, config);
     let skeleton = thin(&segmentation.mask);
     let info = segmentation.info();
@@ -61,6 +64,7 @@ pub fn detect(image: &GrayImage, config: &DetectorConfig) -> Detection {
                 bbox: component.bbox,
                 flags,
                 skeleton_px: skeleton.pixels,
+                ..Fiber::default()
             }
         })
         .collect();
