@@ -2,12 +2,18 @@
 """Writes the rosbag2 test bags under testdata/bags/ with the `rosbags` package.
 
 rosbags is an implementation of rosbag2 independent of ours, so replaying these bags tests our
-reader against a third party. The frames are small (320x240) synthetic fiber images drawn here:
-dark, slightly curved, separate fibers on a bright, noisy background. Their PNGs and ground truth (the
-drawn centre lines' ends) are written beside the bags.
+reader against a third party. The frames are small (320x240) synthetic fiber images with ground
+truth from our generator, made first with
 
-Usage: .venv/bin/python tests/support/make_test_bags.py [--out testdata/bags]
-Needs: rosbags, numpy. Deterministic: the same run writes the same frames.
+    fiber-ends synth --out SYNTH --scenario dry_curved --n 5 --width 320 --height 240
+    fiber-ends synth --out SYNTH --scenario dry_straight --n 2 --width 320 --height 240
+
+and passed as `--synth SYNTH`: they are copied to frames/frame_NN.png with their ground truth
+frame_NN.json (dry_curved 0-4, then dry_straight 0-1). Without --synth the script draws simple
+stand-in frames itself (separate dark curves; ground truth = the drawn ends).
+
+Usage: .venv/bin/python tests/support/make_test_bags.py [--synth SYNTH] [--out testdata/bags]
+Needs: rosbags, numpy. Deterministic: the same inputs write the same bags.
 """
 
 from __future__ import annotations
@@ -57,6 +63,67 @@ def png_gray8(pixels: np.ndarray) -> bytes:
         + chunk(b'IDAT', zlib.compress(raw, 9))
         + chunk(b'IEND', b'')
     )
+
+
+def read_png_gray8(data: bytes) -> np.ndarray:
+    """Decodes an 8-bit grayscale, non-interlaced PNG (what `fiber-ends synth` writes)."""
+    if data[:8] != b'\x89PNG\r\n\x1a\n':
+        raise ValueError('not a PNG')
+    pos, idat, header = 8, b'', None
+    while pos < len(data):
+        (length,) = struct.unpack('>I', data[pos : pos + 4])
+        kind = data[pos + 4 : pos + 8]
+        body = data[pos + 8 : pos + 8 + length]
+        if kind == b'IHDR':
+            header = struct.unpack('>IIBBBBB', body)
+        elif kind == b'IDAT':
+            idat += body
+        pos += 12 + length
+    width, height, depth, colour, _, _, interlace = header
+    if (depth, colour, interlace) != (8, 0, 0):
+        raise ValueError(f'unsupported PNG (depth {depth}, colour {colour}, interlace {interlace})')
+    raw = np.frombuffer(zlib.decompress(idat), dtype=np.uint8).reshape(height, width + 1)
+    out = np.zeros((height, width), dtype=np.int32)
+    for y in range(height):
+        kind, line = raw[y, 0], raw[y, 1:].astype(np.int32)
+        above = out[y - 1] if y else np.zeros(width, dtype=np.int32)
+        if kind == 0:
+            out[y] = line
+        elif kind == 2:
+            out[y] = (line + above) & 0xFF
+        else:
+            # Sub, Average and Paeth depend on the pixel to the left: one pixel at a time.
+            row = out[y]
+            for x in range(width):
+                left = row[x - 1] if x else 0
+                up_left = above[x - 1] if x else 0
+                if kind == 1:
+                    predictor = left
+                elif kind == 3:
+                    predictor = (left + above[x]) // 2
+                elif kind == 4:
+                    p = left + above[x] - up_left
+                    pa, pb, pc = abs(p - left), abs(p - above[x]), abs(p - up_left)
+                    predictor = left if pa <= pb and pa <= pc else (above[x] if pb <= pc else up_left)
+                else:
+                    raise ValueError(f'bad PNG filter {kind}')
+                row[x] = (line[x] + predictor) & 0xFF
+    return out.astype(np.uint8)
+
+
+def synth_frames(synth: Path, out: Path) -> list[np.ndarray]:
+    """Copies the generator's frames and ground truth to frames/frame_NN.*; returns the pixels."""
+    names = [f'dry_curved_{i:04d}' for i in range(FRAMES)] + [f'dry_straight_{i:04d}' for i in range(2)]
+    frames = []
+    for index, name in enumerate(names):
+        png = (synth / f'{name}.png').read_bytes()
+        pixels = read_png_gray8(png)
+        if pixels.shape != (HEIGHT, WIDTH):
+            raise ValueError(f'{name}.png is {pixels.shape[1]}x{pixels.shape[0]}, expected {WIDTH}x{HEIGHT}')
+        (out / 'frames' / f'frame_{index:02d}.png').write_bytes(png)
+        shutil.copy(synth / f'{name}.json', out / 'frames' / f'frame_{index:02d}.json')
+        frames.append(pixels)
+    return frames
 
 
 def draw_frame(rng: np.random.Generator) -> tuple[np.ndarray, list[dict]]:
@@ -200,22 +267,24 @@ def _dump_yaml(data: dict, path: Path) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--out', type=Path, default=Path(__file__).parents[2] / 'testdata' / 'bags')
+    parser.add_argument('--synth', type=Path, help='directory written by `fiber-ends synth` (see above)')
     args = parser.parse_args()
     out: Path = args.out
     if out.exists():
         shutil.rmtree(out)
     (out / 'frames').mkdir(parents=True)
 
-    rng = np.random.default_rng(20261213)
-    frames = []
-    truth = []
-    for index in range(FRAMES + 2):
-        pixels, fibers = draw_frame(rng)
-        name = f'frame_{index:02d}.png'
-        (out / 'frames' / name).write_bytes(png_gray8(pixels))
-        frames.append(pixels)
-        truth.append({'file': name, 'width': WIDTH, 'height': HEIGHT, 'fibers': fibers})
-    (out / 'frames' / 'ground_truth.json').write_text(json.dumps(truth, indent=1) + '\n')
+    if args.synth:
+        frames = synth_frames(args.synth, out)
+    else:
+        rng = np.random.default_rng(20261213)
+        frames = []
+        for index in range(FRAMES + 2):
+            pixels, fibers = draw_frame(rng)
+            (out / 'frames' / f'frame_{index:02d}.png').write_bytes(png_gray8(pixels))
+            truth = {'width': WIDTH, 'height': HEIGHT, 'fibers': fibers}
+            (out / 'frames' / f'frame_{index:02d}.json').write_text(json.dumps(truth, indent=1) + '\n')
+            frames.append(pixels)
 
     raw = '/camera/image_raw'
     mono = [(raw, Image.__msgtype__, bag_time(i), image_msg(i, frames[i])) for i in range(FRAMES)]
