@@ -234,7 +234,8 @@ impl ResultBagWriter {
                     },
                     message_count: self.message_count,
                 }],
-                custom_data: None,
+                // rosbag2 (version 6+) requires the key, even when empty.
+                custom_data: Some(serde_norway::Value::Mapping(Default::default())),
                 ros_distro: Some("kilted".into()),
             },
         }
