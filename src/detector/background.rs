@@ -244,13 +244,19 @@ impl Quantiser16 {
     }
 }
 
-/// A histogram count: `u16` while a window's samples fit, else `u32`.
-trait Count: Copy + Default + Add<Output = Self> + Sub<Output = Self> + From<u16> + Into<u64> {}
+/// A kernel histogram count: `u16` while a window's samples fit, else `u32`.
+trait Count: Copy + Default + Add<Output = Self> + Sub<Output = Self> + Into<u64> {}
 impl Count for u16 {}
 impl Count for u32 {}
 
-/// Largest window whose kernel counts (`window^2`, plus one column while
-/// sliding) fit in `u16`.
+/// A column histogram count (at most `window`): `u8` or `u16`. Narrow
+/// counts halve the column histograms, which every pixel updates.
+trait ColumnCount: Copy + Default + Add<Output = Self> + Sub<Output = Self> + From<u8> {}
+impl ColumnCount for u8 {}
+impl ColumnCount for u16 {}
+
+/// Largest window whose column counts fit in `u8` and kernel counts
+/// (`window^2`, plus one column while sliding) in `u16`.
 const U16_COUNT_WINDOW: usize = 255;
 
 /// The constant-time sliding median over bin indices `< COARSE * FINE`.
@@ -267,13 +273,13 @@ fn sliding_median<const COARSE: usize, const FINE: usize, T>(
     T: Copy + Into<usize>,
 {
     if window <= U16_COUNT_WINDOW {
-        sliding_median_counted::<COARSE, FINE, T, u16>(bins, width, height, window, emit);
+        sliding_median_counted::<COARSE, FINE, T, u8, u16>(bins, width, height, window, emit);
     } else {
-        sliding_median_counted::<COARSE, FINE, T, u32>(bins, width, height, window, emit);
+        sliding_median_counted::<COARSE, FINE, T, u16, u32>(bins, width, height, window, emit);
     }
 }
 
-fn sliding_median_counted<const COARSE: usize, const FINE: usize, T, K>(
+fn sliding_median_counted<const COARSE: usize, const FINE: usize, T, C, K>(
     bins: &[T],
     width: usize,
     height: usize,
@@ -281,8 +287,10 @@ fn sliding_median_counted<const COARSE: usize, const FINE: usize, T, K>(
     mut emit: impl FnMut(usize, u16, u16),
 ) where
     T: Copy + Into<usize>,
-    K: Count,
+    C: ColumnCount,
+    K: Count + From<C>,
 {
+    let one = C::from(1u8);
     let before = (window - 1) / 2;
     let after = window / 2;
     let clamp_row = |y: isize| y.clamp(0, height as isize - 1) as usize;
@@ -293,15 +301,15 @@ fn sliding_median_counted<const COARSE: usize, const FINE: usize, T, K>(
     // replicated at the borders), so each count is at most `window`. The
     // fine level is stored coarse bin by coarse bin, columns side by side,
     // so sliding one fine segment along a row reads memory in order.
-    let mut col_coarse = vec![[0u16; COARSE]; width];
-    let mut col_fine = vec![[0u16; FINE]; COARSE * width];
-    let mut add_sample = |x: usize, bin: usize, col_coarse: &mut [[u16; COARSE]]| {
-        col_coarse[x][bin / FINE] += 1;
-        col_fine[(bin / FINE) * width + x][bin % FINE] += 1;
-    };
+    let mut col_coarse = vec![[C::default(); COARSE]; width];
+    let mut col_fine = vec![[C::default(); FINE]; COARSE * width];
     for x in 0..width {
         for dy in -(before as isize)..=(after as isize) {
-            add_sample(x, bin_at(x, clamp_row(dy)), &mut col_coarse);
+            let bin = bin_at(x, clamp_row(dy));
+            let coarse = &mut col_coarse[x][bin / FINE];
+            *coarse = *coarse + one;
+            let fine = &mut col_fine[(bin / FINE) * width + x][bin % FINE];
+            *fine = *fine + one;
         }
     }
 
@@ -312,8 +320,6 @@ fn sliding_median_counted<const COARSE: usize, const FINE: usize, T, K>(
         (samples / 2 - 1, samples / 2)
     };
 
-    let mut kernel_fine = [[K::default(); FINE]; COARSE];
-
     for y in 0..height {
         if y > 0 {
             let leaving = clamp_row(y as isize - 1 - before as isize);
@@ -321,21 +327,22 @@ fn sliding_median_counted<const COARSE: usize, const FINE: usize, T, K>(
             if leaving != entering {
                 for x in 0..width {
                     let (out_bin, in_bin) = (bin_at(x, leaving), bin_at(x, entering));
-                    col_coarse[x][out_bin / FINE] -= 1;
-                    col_fine[(out_bin / FINE) * width + x][out_bin % FINE] -= 1;
-                    col_coarse[x][in_bin / FINE] += 1;
-                    col_fine[(in_bin / FINE) * width + x][in_bin % FINE] += 1;
+                    let c = &mut col_coarse[x][out_bin / FINE];
+                    *c = *c - one;
+                    let f = &mut col_fine[(out_bin / FINE) * width + x][out_bin % FINE];
+                    *f = *f - one;
+                    let c = &mut col_coarse[x][in_bin / FINE];
+                    *c = *c + one;
+                    let f = &mut col_fine[(in_bin / FINE) * width + x][in_bin % FINE];
+                    *f = *f + one;
                 }
             }
         }
 
-        let mut kernel_coarse = [K::default(); COARSE];
+        let mut kernel = Kernel::<COARSE, FINE, K>::new();
         for dx in -(before as isize)..=(after as isize) {
-            add_assign(&mut kernel_coarse, &col_coarse[clamp_col(dx)]);
+            add_assign(&mut kernel.coarse, &col_coarse[clamp_col(dx)]);
         }
-        // Column position each fine segment of the kernel was last brought
-        // up to date for; the column histograms changed, so none is valid.
-        let mut fine_valid_at = [usize::MAX; COARSE];
 
         for x in 0..width {
             if x > 0 {
@@ -343,56 +350,147 @@ fn sliding_median_counted<const COARSE: usize, const FINE: usize, T, K>(
                 let entering = clamp_col((x + after) as isize);
                 if leaving != entering {
                     slide(
-                        &mut kernel_coarse,
+                        &mut kernel.coarse,
                         &col_coarse[leaving],
                         &col_coarse[entering],
                     );
                 }
             }
-            let mut select = |rank: u64| -> u16 {
-                let mut below = 0u64;
-                let mut coarse = 0;
-                while below + kernel_coarse[coarse].into() <= rank {
-                    below += kernel_coarse[coarse].into();
-                    coarse += 1;
-                }
-                let columns = &col_fine[coarse * width..][..width];
-                let segment = &mut kernel_fine[coarse];
-                let valid_at = &mut fine_valid_at[coarse];
-                if *valid_at != x {
-                    if *valid_at == usize::MAX || 2 * (x - *valid_at) > window {
-                        // Sliding from the last valid position would touch
-                        // more columns than summing the window afresh.
-                        *segment = [K::default(); FINE];
-                        for dx in -(before as isize)..=(after as isize) {
-                            add_assign(segment, &columns[clamp_col(x as isize + dx)]);
-                        }
-                    } else {
-                        for step in *valid_at + 1..=x {
-                            let leaving = clamp_col(step as isize - 1 - before as isize);
-                            let entering = clamp_col((step + after) as isize);
-                            if leaving != entering {
-                                slide(segment, &columns[leaving], &columns[entering]);
-                            }
-                        }
-                    }
-                    *valid_at = x;
-                }
-                let mut fine = 0;
-                while below + segment[fine].into() <= rank {
-                    below += segment[fine].into();
-                    fine += 1;
-                }
-                (coarse * FINE + fine) as u16
+            let geometry = Geometry {
+                width,
+                before,
+                after,
             };
-            let lower = select(rank_lower as u64);
+            let lower = kernel.select(rank_lower as u64, &col_fine, geometry, x);
             let upper = if rank_upper == rank_lower {
                 lower
             } else {
-                select(rank_upper as u64)
+                kernel.select(rank_upper as u64, &col_fine, geometry, x)
             };
             emit(y * width + x, lower, upper);
         }
+    }
+}
+
+/// Where a window lies relative to its centre column, and the image width.
+#[derive(Clone, Copy)]
+struct Geometry {
+    width: usize,
+    before: usize,
+    after: usize,
+}
+
+impl Geometry {
+    #[inline(always)]
+    fn clamp_col(&self, x: isize) -> usize {
+        x.clamp(0, self.width as isize - 1) as usize
+    }
+}
+
+/// The kernel histogram of one window position: the coarse level always up
+/// to date, each fine segment only when a median search needed it.
+struct Kernel<const COARSE: usize, const FINE: usize, K> {
+    coarse: [K; COARSE],
+    fine: [[K; FINE]; COARSE],
+    /// Column each fine segment was last brought up to date for.
+    fine_valid_at: [usize; COARSE],
+    /// The last bin found; searches start from the end of the histogram
+    /// nearer to it, since neighbouring medians are close.
+    last_bin: usize,
+}
+
+impl<const COARSE: usize, const FINE: usize, K: Count> Kernel<COARSE, FINE, K> {
+    /// An empty kernel whose fine segments are all stale (the column
+    /// histograms change from row to row).
+    fn new() -> Self {
+        Kernel {
+            coarse: [K::default(); COARSE],
+            fine: [[K::default(); FINE]; COARSE],
+            fine_valid_at: [usize::MAX; COARSE],
+            last_bin: 0,
+        }
+    }
+
+    /// The bin holding the sample of rank `rank` (0-based) in the window
+    /// centred on column `x`.
+    #[inline(always)]
+    fn select<C: ColumnCount>(
+        &mut self,
+        rank: u64,
+        col_fine: &[[C; FINE]],
+        geometry: Geometry,
+        x: usize,
+    ) -> u16
+    where
+        K: From<C>,
+    {
+        let total = ((geometry.before + geometry.after + 1) as u64).pow(2);
+        let last_coarse = self.last_bin / FINE;
+        let (coarse, below) = find_bin(&self.coarse, rank, total, last_coarse >= COARSE / 2);
+        let columns = &col_fine[coarse * geometry.width..][..geometry.width];
+        let segment = &mut self.fine[coarse];
+        let valid_at = &mut self.fine_valid_at[coarse];
+        if *valid_at != x {
+            let window = geometry.before + geometry.after + 1;
+            if *valid_at == usize::MAX || 2 * (x - *valid_at) > window {
+                // Sliding from the last valid position would touch more
+                // columns than summing the window afresh.
+                *segment = [K::default(); FINE];
+                for dx in -(geometry.before as isize)..=(geometry.after as isize) {
+                    add_assign(segment, &columns[geometry.clamp_col(x as isize + dx)]);
+                }
+            } else {
+                for step in *valid_at + 1..=x {
+                    let leaving = geometry.clamp_col(step as isize - 1 - geometry.before as isize);
+                    let entering = geometry.clamp_col((step + geometry.after) as isize);
+                    if leaving != entering {
+                        slide(segment, &columns[leaving], &columns[entering]);
+                    }
+                }
+            }
+            *valid_at = x;
+        }
+        // A median that moved up into this segment is near its bottom, one
+        // that moved down near its top.
+        let from_top = match last_coarse.cmp(&coarse) {
+            std::cmp::Ordering::Less => false,
+            std::cmp::Ordering::Greater => true,
+            std::cmp::Ordering::Equal => self.last_bin % FINE >= FINE / 2,
+        };
+        let (fine, _) = find_bin(segment, rank - below, self.coarse[coarse].into(), from_top);
+        self.last_bin = coarse * FINE + fine;
+        self.last_bin as u16
+    }
+}
+
+/// The bin of `counts` (holding `total` samples) that holds the sample of
+/// rank `rank`, and the number of samples in the bins before it; walks down
+/// from the last bin when `from_top`, up from the first otherwise.
+#[inline(always)]
+fn find_bin<K: Count, const N: usize>(
+    counts: &[K; N],
+    rank: u64,
+    total: u64,
+    from_top: bool,
+) -> (usize, u64) {
+    if from_top {
+        // Samples of rank > `rank` number total - 1 - rank; skip bins holding only those.
+        let above_rank = total - 1 - rank;
+        let mut above = 0u64;
+        let mut bin = N - 1;
+        while above + counts[bin].into() <= above_rank {
+            above += counts[bin].into();
+            bin -= 1;
+        }
+        (bin, total - above - counts[bin].into())
+    } else {
+        let mut below = 0u64;
+        let mut bin = 0;
+        while below + counts[bin].into() <= rank {
+            below += counts[bin].into();
+            bin += 1;
+        }
+        (bin, below)
     }
 }
 
@@ -400,7 +498,10 @@ fn sliding_median_counted<const COARSE: usize, const FINE: usize, T, K>(
 // whole-register vector adds (zipped iterators stayed scalar here).
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
-fn add_assign<K: Count, const N: usize>(kernel: &mut [K; N], column: &[u16; N]) {
+fn add_assign<C: ColumnCount, K: Count + From<C>, const N: usize>(
+    kernel: &mut [K; N],
+    column: &[C; N],
+) {
     for i in 0..N {
         kernel[i] = kernel[i] + K::from(column[i]);
     }
@@ -410,7 +511,11 @@ fn add_assign<K: Count, const N: usize>(kernel: &mut [K; N], column: &[u16; N]) 
 /// holds the leaving column, so the subtraction cannot underflow.
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
-fn slide<K: Count, const N: usize>(kernel: &mut [K; N], leaving: &[u16; N], entering: &[u16; N]) {
+fn slide<C: ColumnCount, K: Count + From<C>, const N: usize>(
+    kernel: &mut [K; N],
+    leaving: &[C; N],
+    entering: &[C; N],
+) {
     for i in 0..N {
         kernel[i] = kernel[i] - K::from(leaving[i]) + K::from(entering[i]);
     }
@@ -479,14 +584,22 @@ mod tests {
 
     #[test]
     fn matches_brute_force_for_odd_and_even_windows_on_8_bit() {
-        for (width, height, seed) in [(23, 17, 1), (5, 31, 2), (40, 3, 3), (1, 1, 4)] {
-            // Values clustered in a few coarse bins, as real images are, plus outliers.
+        let cases = [
+            (23, 17, 1, 100),
+            (5, 31, 2, 20),
+            (40, 3, 3, 200),
+            (1, 1, 4, 100),
+            (30, 20, 5, 210),
+        ];
+        for (width, height, seed, base) in cases {
+            // Values clustered in a few coarse bins, as real images are, plus
+            // outliers; dark and bright clusters start the search from either end.
             let pixels: Vec<u8> = noise(width * height, seed)
                 .map(|r| {
                     if r % 7 == 0 {
                         (r >> 8) as u8
                     } else {
-                        100 + (r >> 20) as u8 % 40
+                        base + (r >> 20) as u8 % 40
                     }
                 })
                 .collect();
