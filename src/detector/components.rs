@@ -174,13 +174,13 @@ impl Components {
     /// use fiber_ends::detector::Mask;
     /// use fiber_ends::detector::components::Components;
     /// let mask = Mask::from_ascii(&[
-    ///     "##########..#",
-    ///     "..........#..",
-    ///     "###.......#..",
+    ///     "##########...",
+    ///     "............#",
+    ///     "##..........#",
     /// ]);
     /// let all = Components::label(&mask);
     /// assert_eq!(all.info.len(), 3);
-    /// // The 3-pixel bits are under 0.3 x the 10-pixel line's axis.
+    /// // The 2-pixel bits are under 0.3 x the 10-pixel line's axis.
     /// let kept = all.filter(0, 0.3);
     /// assert_eq!(kept.info.len(), 1);
     /// assert_eq!(kept.info[0].pixel_count, 10);

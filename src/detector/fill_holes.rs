@@ -18,13 +18,14 @@ use super::Mask;
 ///     "#####",
 /// ]);
 /// assert_eq!(fill_holes(&ring).count(), 15);
-/// // A gap on the diagonal does not let the background through.
+/// // The outside touches the inside only diagonally (at the corners), which
+/// // does not connect background: the three inner pixels are a hole too.
 /// let diagonal_gap = Mask::from_ascii(&[
 ///     ".###.",
 ///     "#...#",
 ///     "####.",
 /// ]);
-/// assert_eq!(fill_holes(&diagonal_gap).count(), 13);
+/// assert_eq!(fill_holes(&diagonal_gap).count(), 9 + 3);
 /// ```
 pub fn fill_holes(mask: &Mask) -> Mask {
     let (width, height) = (mask.width, mask.height);
