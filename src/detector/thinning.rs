@@ -132,35 +132,74 @@ pub fn thin(mask: &Mask) -> Mask {
     if width == 0 || height == 0 {
         return mask.clone();
     }
-    let mut image = BitImage::from_mask(mask);
-    let first = SubIteration::new(&FIRST_SUBITERATION, &SECOND_SUBITERATION);
-    let second = SubIteration::new(&SECOND_SUBITERATION, &FIRST_SUBITERATION);
-
-    let mut work = WorkList::default();
-    for byte in image.stride..image.foreground.len() - image.stride {
-        // Both tables need a background 4-neighbour (Guo-Hall G1), so only
-        // boundary pixels can start in the work list; they are found 8 at
-        // a time.
-        let mut bits = image.boundary_bits(byte);
-        while bits != 0 {
-            let i = byte * 8 + bits.trailing_zeros() as usize;
-            bits &= bits - 1;
-            let window = image.window(i);
-            if first.action[window] != DROP || second.action[window] != DROP {
-                image.set_queued(i);
-                work.push(i);
-            }
-        }
+    let mut image = WordImage::from_mask(mask);
+    let stride = image.stride;
+    let mut active: Vec<usize> = (0..image.words.len())
+        .filter(|&i| image.words[i] != 0)
+        .collect();
+    let mut listed = vec![false; image.words.len()];
+    for &i in &active {
+        listed[i] = true;
     }
 
-    let mut next = WorkList::default();
-    let mut deleted = WorkList::default();
-    while work.len > 0 {
+    let mut next = Vec::with_capacity(active.len());
+    let mut pending: Vec<(usize, u64)> = Vec::new();
+    while !active.is_empty() {
         let mut changed = false;
-        for sub_iteration in [&first, &second] {
-            sub_iteration.run(&mut image, &work, &mut next, &mut deleted);
-            changed |= deleted.len > 0;
-            std::mem::swap(&mut work, &mut next);
+        for second in [false, true] {
+            // Decide for whole words on the image as it was when the
+            // sub-iteration started…
+            next.clear();
+            pending.clear();
+            for &i in &active {
+                let [first_deletions, second_deletions] = deletions(&image.words, i, stride);
+                let (this, other) = if second {
+                    (second_deletions, first_deletions)
+                } else {
+                    (first_deletions, second_deletions)
+                };
+                if this != 0 {
+                    pending.push((i, this));
+                }
+                if this | other != 0 {
+                    next.push(i);
+                } else {
+                    listed[i] = false;
+                }
+            }
+            // …then delete, and list the words whose pixels saw a neighbour go.
+            for &(i, gone) in &pending {
+                image.words[i] &= !gone;
+            }
+            for &(i, gone) in &pending {
+                let mut touched = [i - stride, i, i + stride, 0, 0, 0, 0, 0, 0];
+                let mut count = 3;
+                if gone & 1 != 0 {
+                    touched[count..count + 3].copy_from_slice(&[
+                        i - stride - 1,
+                        i - 1,
+                        i + stride - 1,
+                    ]);
+                    count += 3;
+                }
+                if gone >> 63 != 0 {
+                    touched[count..count + 3].copy_from_slice(&[
+                        i - stride + 1,
+                        i + 1,
+                        i + stride + 1,
+                    ]);
+                    count += 3;
+                }
+                for &j in &touched[..count] {
+                    // Frame words are always empty, so they are never listed.
+                    if image.words[j] != 0 && !listed[j] {
+                        listed[j] = true;
+                        next.push(j);
+                    }
+                }
+            }
+            changed |= !pending.is_empty();
+            std::mem::swap(&mut active, &mut next);
         }
         if !changed {
             break;
@@ -169,236 +208,124 @@ pub fn thin(mask: &Mask) -> Mask {
     image.into_mask()
 }
 
-const DROP: u8 = 0;
-const DELETE: u8 = 1;
-const KEEP: u8 = 2;
-
-/// One sub-iteration's decision for every 3x3 window, indexed by
-/// [`BitImage::window`]: delete the pixel, keep it in the work list because
-/// the other sub-iteration may delete it, or drop it from the list.
-struct SubIteration {
-    action: [u8; 512],
+/// The pixels of word `i` each sub-iteration would delete: the Guo-Hall
+/// conditions evaluated for 64 pixels at once. Equal, pixel by pixel, to
+/// [`FIRST_SUBITERATION`] and [`SECOND_SUBITERATION`] (checked for all 256
+/// neighbourhoods in the tests).
+#[inline(always)]
+fn deletions(words: &[u64], i: usize, stride: usize) -> [u64; 2] {
+    // Pixel k's east neighbour is bit k + 1, its west neighbour bit k - 1.
+    let east = |j: usize| words[j] >> 1 | words[j + 1] << 63;
+    let west = |j: usize| words[j] << 1 | words[j - 1] >> 63;
+    let (up, down) = (i - stride, i + stride);
+    let neighbours = [
+        east(i),
+        east(up),
+        words[up],
+        west(up),
+        west(i),
+        west(down),
+        words[down],
+        east(down),
+    ];
+    let [first, second] = deletion_masks(neighbours);
+    [words[i] & first, words[i] & second]
 }
 
-impl SubIteration {
-    fn new(this: &[bool; 256], other: &[bool; 256]) -> Self {
-        let mut action = [DROP; 512];
-        for (window, slot) in action.iter_mut().enumerate() {
-            if window & CENTRE_BIT == 0 {
-                continue;
-            }
-            let code = neighbour_code_of_window(window);
-            *slot = if this[code] {
-                DELETE
-            } else if other[code] {
-                KEEP
-            } else {
-                DROP
-            };
-        }
-        SubIteration { action }
-    }
-
-    /// Decides on the image as it is when the sub-iteration starts, then
-    /// deletes all at once and queues the neighbours whose neighbourhood
-    /// changed. The list updates are unconditional stores with a
-    /// conditional length, since the outcomes follow no pattern a branch
-    /// predictor could learn.
-    fn run(
-        &self,
-        image: &mut BitImage,
-        work: &WorkList,
-        next: &mut WorkList,
-        deleted: &mut WorkList,
-    ) {
-        // Each pixel is kept or deleted at most once, and a deletion queues
-        // at most its 8 neighbours.
-        next.reset(work.len * 8 + 1);
-        deleted.reset(work.len + 1);
-        for &i in work.items() {
-            let action = self.action[image.window(i)];
-            deleted.push_if(i, action == DELETE);
-            next.push_if(i, action == KEEP);
-            image.clear_queued_if(i, action == DROP);
-        }
-        for &i in deleted.items() {
-            image.delete(i);
-        }
-        for &i in deleted.items() {
-            image.queue_neighbours(i, next);
-        }
-    }
+/// Guo-Hall G1 & G2 & G3 and G1 & G2 & G3' as bit-parallel formulas over
+/// the neighbour planes in [`NEIGHBOUR_OFFSETS`] order (p1 .. p8 of the paper).
+#[inline(always)]
+fn deletion_masks(b: [u64; 8]) -> [u64; 2] {
+    // G1: exactly one 4-neighbour run crossing.
+    let c = [
+        !b[0] & (b[1] | b[2]),
+        !b[2] & (b[3] | b[4]),
+        !b[4] & (b[5] | b[6]),
+        !b[6] & (b[7] | b[0]),
+    ];
+    let any = c[0] | c[1] | c[2] | c[3];
+    let g1 = any & !at_least_two(c);
+    // G2: min(N1, N2) is 2 or 3.
+    let n1 = [b[1] | b[0], b[3] | b[2], b[5] | b[4], b[7] | b[6]];
+    let n2 = [b[1] | b[2], b[3] | b[4], b[5] | b[6], b[7] | b[0]];
+    let all = |t: [u64; 4]| t[0] & t[1] & t[2] & t[3];
+    let g2 = at_least_two(n1) & at_least_two(n2) & !(all(n1) & all(n2));
+    let g3 = !((b[1] | b[2] | !b[7]) & b[0]);
+    let g3_prime = !((b[5] | b[6] | !b[3]) & b[4]);
+    [g1 & g2 & g3, g1 & g2 & g3_prime]
 }
 
-/// Bit of the centre pixel in a [`BitImage::window`] index.
-const CENTRE_BIT: usize = 1 << 4;
-
-/// The [`NEIGHBOUR_OFFSETS`] code of a window index whose bits are, row by
-/// row, NW N NE / W C E / SW S SE (bit 0 to bit 8).
-fn neighbour_code_of_window(window: usize) -> usize {
-    let b = |k: usize| (window >> k) & 1;
-    b(5) | b(2) << 1 | b(1) << 2 | b(0) << 3 | b(3) << 4 | b(6) << 5 | b(7) << 6 | b(8) << 7
+#[inline(always)]
+fn at_least_two(t: [u64; 4]) -> u64 {
+    (t[0] & t[1]) | ((t[0] | t[1]) & (t[2] | t[3])) | (t[2] & t[3])
 }
 
-/// Bit indices of pixels, with a length kept apart from the buffer so that
-/// pushes can be unconditional stores.
-#[derive(Default)]
-struct WorkList {
-    items: Vec<usize>,
-    len: usize,
-}
-
-impl WorkList {
-    fn push(&mut self, i: usize) {
-        self.items.truncate(self.len);
-        self.items.push(i);
-        self.len += 1;
-    }
-
-    /// Makes room for `capacity` conditional pushes and empties the list.
-    fn reset(&mut self, capacity: usize) {
-        if self.items.len() < capacity {
-            self.items.resize(capacity, 0);
-        }
-        self.len = 0;
-    }
-
-    #[inline(always)]
-    fn push_if(&mut self, i: usize, condition: bool) {
-        self.items[self.len] = i;
-        self.len += usize::from(condition);
-    }
-
-    fn items(&self) -> &[usize] {
-        &self.items[..self.len]
-    }
-}
-
-/// The mask packed 8 pixels a byte (bit k of a byte is the k-th pixel from
-/// the left), with a background frame so every pixel has eight neighbours
-/// in memory: MATLAB's zero padding. The frame is one byte wide on the left
-/// so rows pack byte-aligned, at least one bit on the right, one row above
-/// and below. A second bit plane marks the pixels in the work list. At an
-/// eighth of a byte image, both planes of a camera frame stay in cache.
-struct BitImage {
-    foreground: Vec<u8>,
-    queued: Vec<u8>,
-    /// Bytes per padded row.
+/// The mask packed 64 pixels a word (bit k is the k-th pixel from the
+/// left), with a frame of empty words left and right and an empty row above
+/// and below: MATLAB's zero padding. A camera frame is a few hundred
+/// kilobytes this way and stays in cache.
+struct WordImage {
+    words: Vec<u64>,
+    /// Words per padded row.
     stride: usize,
     width: usize,
     height: usize,
 }
 
-impl BitImage {
+impl WordImage {
     fn from_mask(mask: &Mask) -> Self {
         let (width, height) = (mask.width, mask.height);
-        // Left frame byte, the pixels, and two bytes so that the 16-bit
-        // window reads of the last pixel stay in the row.
-        let stride = 1 + width.div_ceil(8) + 2;
-        let mut foreground = vec![0u8; stride * (height + 2)];
+        let stride = width.div_ceil(64) + 2;
+        let mut words = vec![0u64; stride * (height + 2)];
         for (y, row) in mask.data.chunks_exact(width).enumerate() {
-            let packed = &mut foreground[(y + 1) * stride + 1..(y + 2) * stride];
-            let mut chunks = row.chunks_exact(8);
-            for (dst, chunk) in packed.iter_mut().zip(&mut chunks) {
-                let bytes = u64::from_le_bytes(std::array::from_fn(|k| u8::from(chunk[k])));
-                // Gathers bit 0 of byte k into bit 56 + k; the partial
-                // products all land on distinct bits, so nothing carries.
-                *dst = (bytes.wrapping_mul(0x0102_0408_1020_4080) >> 56) as u8;
-            }
-            let tail = chunks.remainder();
-            if !tail.is_empty() {
-                let byte = tail
-                    .iter()
-                    .enumerate()
-                    .fold(0u8, |acc, (k, &set)| acc | (u8::from(set) << k));
-                packed[row.len() / 8] = byte;
+            let packed = &mut words[(y + 1) * stride + 1..(y + 2) * stride - 1];
+            for (word, pixels) in packed.iter_mut().zip(row.chunks(64)) {
+                let mut value = 0u64;
+                for (k, byte_pixels) in pixels.chunks(8).enumerate() {
+                    value |= u64::from(pack_byte(byte_pixels)) << (8 * k);
+                }
+                *word = value;
             }
         }
-        BitImage {
-            queued: vec![0u8; foreground.len()],
-            foreground,
+        WordImage {
+            words,
             stride,
             width,
             height,
         }
     }
 
-    /// The 3x3 window around bit `i` as a 9-bit index (NW N NE / W C E /
-    /// SW S SE from bit 0): three 16-bit reads, one per row.
-    #[inline(always)]
-    fn window(&self, i: usize) -> usize {
-        let left = i - 1;
-        let (byte, shift) = (left / 8, left % 8);
-        let p = &self.foreground;
-        let row = |k: usize| (usize::from(u16::from_le_bytes([p[k], p[k + 1]])) >> shift) & 7;
-        row(byte - self.stride) | row(byte) << 3 | row(byte + self.stride) << 6
-    }
-
-    /// The pixels of byte `byte` (not in the top or bottom frame row) with
-    /// a background 4-neighbour.
-    fn boundary_bits(&self, byte: usize) -> u8 {
-        let p = &self.foreground;
-        let centre = p[byte];
-        if centre == 0 {
-            return 0;
-        }
-        let west = centre << 1 | p[byte - 1] >> 7;
-        let east = centre >> 1 | p[byte + 1] << 7;
-        centre & !(p[byte - self.stride] & p[byte + self.stride] & west & east)
-    }
-
-    /// Queues the foreground neighbours of bit `i` that are not queued yet,
-    /// three bits per row at once.
-    #[inline(always)]
-    fn queue_neighbours(&mut self, i: usize, next: &mut WorkList) {
-        let left = i - 1;
-        let (byte, shift) = (left / 8, left % 8);
-        for k in [byte - self.stride, byte, byte + self.stride] {
-            let (f, q) = (&self.foreground, &mut self.queued);
-            let pixels = u16::from_le_bytes([f[k], f[k + 1]]);
-            let queued = u16::from_le_bytes([q[k], q[k + 1]]);
-            let waiting = (pixels & !queued) >> shift & 7;
-            let [low, high] = (queued | waiting << shift).to_le_bytes();
-            q[k] = low;
-            q[k + 1] = high;
-            let first = k * 8 + shift;
-            next.push_if(first, waiting & 1 != 0);
-            next.push_if(first + 1, waiting & 2 != 0);
-            next.push_if(first + 2, waiting & 4 != 0);
-        }
-    }
-
-    #[inline(always)]
-    fn set_queued(&mut self, i: usize) {
-        self.queued[i / 8] |= 1 << (i % 8);
-    }
-
-    #[inline(always)]
-    fn clear_queued_if(&mut self, i: usize, condition: bool) {
-        self.queued[i / 8] &= !(u8::from(condition) << (i % 8));
-    }
-
-    #[inline(always)]
-    fn delete(&mut self, i: usize) {
-        self.foreground[i / 8] &= !(1 << (i % 8));
-        self.queued[i / 8] &= !(1 << (i % 8));
-    }
-
     /// Unpacks into a mask; only the set bits are visited, skeletons are sparse.
     fn into_mask(self) -> Mask {
         let mut mask = Mask::new(self.width, self.height);
         for y in 0..self.height {
-            let row = &self.foreground[(y + 1) * self.stride + 1..(y + 2) * self.stride];
-            for (k, &byte) in row.iter().enumerate() {
-                let mut bits = byte;
+            let row = &self.words[(y + 1) * self.stride + 1..(y + 2) * self.stride - 1];
+            for (k, &word) in row.iter().enumerate() {
+                let mut bits = word;
                 while bits != 0 {
-                    let x = k * 8 + bits.trailing_zeros() as usize;
+                    let x = k * 64 + bits.trailing_zeros() as usize;
                     bits &= bits - 1;
                     mask.data[y * self.width + x] = true;
                 }
             }
         }
         mask
+    }
+}
+
+/// Up to 8 pixels into one byte, the first in bit 0.
+#[inline(always)]
+fn pack_byte(pixels: &[bool]) -> u8 {
+    if let Ok(chunk) = <&[bool; 8]>::try_from(pixels) {
+        let bytes = u64::from_le_bytes(chunk.map(u8::from));
+        // Gathers bit 0 of byte k into bit 56 + k; the partial products all
+        // land on distinct bits, so nothing carries.
+        (bytes.wrapping_mul(0x0102_0408_1020_4080) >> 56) as u8
+    } else {
+        pixels
+            .iter()
+            .enumerate()
+            .fold(0, |acc, (k, &set)| acc | (u8::from(set) << k))
     }
 }
 
@@ -473,6 +400,18 @@ mod tests {
             |table: &[bool; 256]| -> Vec<usize> { (0..256).filter(|&code| table[code]).collect() };
         assert_eq!(true_entries(&FIRST_SUBITERATION), G123);
         assert_eq!(true_entries(&SECOND_SUBITERATION), G123P);
+    }
+
+    #[test]
+    fn word_formulas_equal_the_tables() {
+        for code in 0..256 {
+            let planes = std::array::from_fn(|k| if code >> k & 1 == 1 { u64::MAX } else { 0 });
+            let [first, second] = deletion_masks(planes);
+            assert_eq!(first == u64::MAX, FIRST_SUBITERATION[code], "code {code}");
+            assert_eq!(second == u64::MAX, SECOND_SUBITERATION[code], "code {code}");
+            assert!(first == 0 || first == u64::MAX);
+            assert!(second == 0 || second == u64::MAX);
+        }
     }
 
     #[test]
