@@ -107,18 +107,31 @@ pub fn is_endpoint(skeleton: &Mask, x: usize, y: usize) -> bool {
 /// ```
 pub fn endpoints(skeleton: &Mask) -> Vec<[usize; 2]> {
     let mut found = Vec::new();
-    for (y, row) in skeleton
-        .data
-        .chunks_exact(skeleton.width.max(1))
-        .enumerate()
-    {
-        for (x, &set) in row.iter().enumerate() {
-            if set && ENDPOINT_TABLE[neighbour_code(skeleton, x, y)] {
-                found.push([x, y]);
+    for_each_set_pixel(skeleton, |x, y| {
+        if ENDPOINT_TABLE[neighbour_code(skeleton, x, y)] {
+            found.push([x, y]);
+        }
+    });
+    found
+}
+
+/// Calls `visit(x, y)` for every foreground pixel in raster order. Skeletons
+/// are sparse, so runs of 64 pixels are tested at once (a branch-free OR the
+/// compiler vectorises) and skipped when empty.
+fn for_each_set_pixel(mask: &Mask, mut visit: impl FnMut(usize, usize)) {
+    const RUN: usize = 64;
+    for (y, row) in mask.data.chunks_exact(mask.width.max(1)).enumerate() {
+        for (run_index, run) in row.chunks(RUN).enumerate() {
+            if !run.iter().fold(false, |any, &set| any | set) {
+                continue;
+            }
+            for (k, &set) in run.iter().enumerate() {
+                if set {
+                    visit(run_index * RUN + k, y);
+                }
             }
         }
     }
-    found
 }
 
 /// The skeleton of one labelled component: what the end selection needs.
@@ -162,18 +175,17 @@ pub fn skeletons_by_label(
         "one label per skeleton pixel"
     );
     let mut parts = vec![ComponentSkeleton::default(); label_count];
-    let width = skeleton.width;
-    for (i, (&set, &label)) in skeleton.data.iter().zip(labels).enumerate() {
-        if !set || label == 0 {
-            continue;
+    for_each_set_pixel(skeleton, |x, y| {
+        let label = labels[y * skeleton.width + x];
+        if label == 0 {
+            return;
         }
-        let (x, y) = (i % width, i / width);
         let part = &mut parts[label as usize - 1];
         part.pixels.push([x, y]);
         if ENDPOINT_TABLE[neighbour_code(skeleton, x, y)] {
             part.endpoints.push([x, y]);
         }
-    }
+    });
     parts
 }
 

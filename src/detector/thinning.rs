@@ -10,12 +10,14 @@
 //! until a full iteration deletes nothing. scikit-image's
 //! `skimage.morphology.thin` uses the same two tables in the same order.
 //!
-//! Instead of sweeping the whole image twice per iteration, only pixels whose
-//! neighbourhood lets one of the two tables delete them are visited; a pixel
-//! re-enters that work list when one of its neighbours is deleted. The
-//! result is identical to full sweeps because a pixel's fate in a
-//! sub-iteration depends on nothing but its 8-neighbourhood at the start of
-//! that sub-iteration.
+//! Instead of sweeping the whole image twice per iteration, the image is
+//! packed 64 pixels to a word, the deletion conditions are evaluated for a
+//! whole word at once (bit-parallel formulas equal to the two tables), and
+//! only words holding a pixel that one of the tables could delete are
+//! visited; a word re-enters that work list when a pixel in it loses a
+//! neighbour. The result is identical to full sweeps because a pixel's fate
+//! in a sub-iteration depends on nothing but its 8-neighbourhood at the
+//! start of that sub-iteration.
 
 use super::Mask;
 
