@@ -472,5 +472,32 @@ mod tests {
             let mask = noise_mask(23 + seed as usize % 5, 17, seed, density);
             assert_eq!(thin(&mask), thin_by_full_sweeps(&mask), "seed {seed}");
         }
+        // Widths around the 64-pixel word size. (Waking the neighbouring
+        // word after a deletion on a word's first or last bit matters only
+        // in rare configurations; the fibers_thick oracle fixture has one.)
+        for (k, width) in [63, 64, 65, 127, 128, 129, 150].into_iter().enumerate() {
+            let mask = noise_mask(width, 21, 100 + k as u64, 70);
+            assert_eq!(thin(&mask), thin_by_full_sweeps(&mask), "width {width}");
+        }
+    }
+
+    #[test]
+    fn thick_shapes_across_word_boundaries() {
+        let (w, h) = (200usize, 90usize);
+        let mut shapes = Mask::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let (fx, fy) = (x as f64, y as f64);
+                let disk =
+                    |cx: f64, cy: f64, r: f64| (fx - cx).powi(2) + (fy - cy).powi(2) <= r * r;
+                // Bands rising and falling across the word edges at x = 64 and 128.
+                let rising = (fy - (80.0 - 0.45 * fx)).abs() < 9.0;
+                let falling = (fy - (0.3 * fx + 10.0)).abs() < 6.0 && x > 40;
+                if disk(64.0, 30.0, 17.0) || disk(127.5, 60.0, 21.0) || rising || falling {
+                    shapes.set(x, y, true);
+                }
+            }
+        }
+        assert_eq!(thin(&shapes), thin_by_full_sweeps(&shapes));
     }
 }
