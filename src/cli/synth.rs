@@ -35,6 +35,9 @@ pub struct SynthArgs {
     /// Sample depth of the grayscale PNG: 8 or 16.
     #[arg(long, default_value_t = 8)]
     pub bit_depth: u8,
+    /// Sensor noise relative to the scenario's (below 1: longer exposure or on-board denoising).
+    #[arg(long, default_value_t = 1.0)]
+    pub noise_scale: f64,
     /// Write 8-bit RGB images (a colour camera's view) instead of grayscale.
     #[arg(long)]
     pub rgb: bool,
@@ -55,6 +58,7 @@ impl SynthArgs {
             height: self.height,
             um_per_px: self.um_per_px,
             bit_depth: self.bit_depth,
+            noise_scale: self.noise_scale,
         };
         params.validate().map_err(|e| e.to_string())?;
         if let Some(name) = &self.name {

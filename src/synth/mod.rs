@@ -50,6 +50,9 @@ pub struct SynthParams {
     pub um_per_px: f64,
     /// 8 or 16.
     pub bit_depth: u8,
+    /// Sensor noise relative to the scenario's (default 1.0); below 1 models a
+    /// longer exposure or a camera that denoises on board.
+    pub noise_scale: f64,
 }
 
 impl Default for SynthParams {
@@ -59,6 +62,7 @@ impl Default for SynthParams {
             height: 1200,
             um_per_px: 3.0,
             bit_depth: 8,
+            noise_scale: 1.0,
         }
     }
 }
@@ -72,6 +76,8 @@ pub enum SynthError {
     Scale(f64),
     #[error("bit depth {0} is not 8 or 16")]
     BitDepth(u8),
+    #[error("noise scale {0} is outside 0..=10")]
+    NoiseScale(f64),
 }
 
 impl SynthParams {
@@ -88,6 +94,9 @@ impl SynthParams {
         }
         if self.bit_depth != 8 && self.bit_depth != 16 {
             return Err(SynthError::BitDepth(self.bit_depth));
+        }
+        if !(0.0..=10.0).contains(&self.noise_scale) {
+            return Err(SynthError::NoiseScale(self.noise_scale));
         }
         Ok(())
     }
@@ -318,6 +327,7 @@ struct Scene {
     scatter: f64,
     read_noise: f64,
     shot_gain: f64,
+    noise_scale: f64,
     blur: f64,
     truth: ImageTruth,
 }
@@ -486,6 +496,7 @@ impl Scene {
             scatter,
             read_noise,
             shot_gain,
+            noise_scale: params.noise_scale,
             blur,
             truth: ImageTruth {
                 scenario: scenario.name().to_string(),
@@ -926,7 +937,8 @@ impl Scene {
                 } else {
                     0.0
                 };
-                let sigma = (self.read_noise.powi(2) + self.shot_gain * signal).sqrt();
+                let sigma =
+                    self.noise_scale * (self.read_noise.powi(2) + self.shot_gain * signal).sqrt();
                 plane[i] = (signal + sigma * (shared_weight * shared + own_weight * own)) as f32;
             }
         }
@@ -1044,6 +1056,10 @@ mod tests {
             },
             SynthParams {
                 bit_depth: 12,
+                ..small()
+            },
+            SynthParams {
+                noise_scale: -1.0,
                 ..small()
             },
         ];
