@@ -39,7 +39,6 @@ struct Figures {
 }
 
 #[test]
-#[ignore = "fiber_ends::detector::detect is still unimplemented!(); enable once the detector is merged and the baseline figures are recorded"]
 fn detector_accuracy_stays_at_the_recorded_baseline() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("testdata");
     let text = std::fs::read_to_string(dir.join("accuracy_baseline.json")).unwrap();
