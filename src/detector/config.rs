@@ -86,6 +86,11 @@ pub struct GraphParams {
     pub clearance_radius_px: f64,
     /// Fibers shorter than this (contour length) are not graspable, px. Default `60`.
     pub min_graspable_length_px: f64,
+    /// Segmentation by hysteresis for faint fibers: pixels this fraction of the way from the
+    /// background level to Otsu's level join the Otsu pixels they touch; `0` turns it off
+    /// (plain Otsu, as the paper). Default `0`: on the synthetic sets `0.5` lowered recall
+    /// (noise joins the fibers and merges them with debris), so it stays an option.
+    pub hysteresis_weak_fraction: f64,
     /// An end within this distance of the image edge is a border end (the fiber is cut there),
     /// px. Default `2`.
     pub border_margin_px: f64,
@@ -110,6 +115,7 @@ impl Default for GraphParams {
             grasp_offset_px: 20.0,
             clearance_radius_px: 12.0,
             min_graspable_length_px: 60.0,
+            hysteresis_weak_fraction: 0.0,
             border_margin_px: 2.0,
         }
     }
@@ -138,6 +144,10 @@ impl GraphParams {
                 self.min_graspable_length_px,
             ),
             ("graph.border_margin_px", self.border_margin_px),
+            (
+                "graph.hysteresis_weak_fraction",
+                self.hysteresis_weak_fraction,
+            ),
         ];
         for (field, value) in non_negative {
             if !(value.is_finite() && value >= 0.0) {
@@ -146,6 +156,12 @@ impl GraphParams {
                     reason: format!("must be a finite number >= 0, got {value}"),
                 });
             }
+        }
+        if self.hysteresis_weak_fraction >= 1.0 {
+            return Err(ConfigError {
+                field: "graph.hysteresis_weak_fraction",
+                reason: format!("must be in [0, 1), got {}", self.hysteresis_weak_fraction),
+            });
         }
         let positive = [
             ("graph.max_area_ratio", self.max_area_ratio),

@@ -37,7 +37,11 @@ use crate::detector::{Detection, DetectorConfig, Fiber, FiberFlag, GrayImage, Po
 /// }
 /// ```
 pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
-    let segmentation = segment(image, config);
+    let segmentation = if config.graph.hysteresis_weak_fraction > 0.0 {
+        super::hysteresis::segment_hysteresis(image, config, config.graph.hysteresis_weak_fraction)
+    } else {
+        segment(image, config)
+    };
     let skeleton = thin(&segmentation.mask);
     let components = &segmentation.components;
     let mut fibers = Vec::new();

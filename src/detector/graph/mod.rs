@@ -6,6 +6,7 @@ pub mod detect;
 pub mod distance;
 pub mod entangle;
 pub mod geodesic;
+pub mod hysteresis;
 pub mod measure;
 pub mod prune;
 pub mod skeleton_graph;
