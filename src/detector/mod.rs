@@ -14,6 +14,7 @@ pub mod image;
 pub mod mask;
 pub mod pca;
 pub mod pipeline;
+mod runs;
 pub mod segment;
 pub mod thinning;
 pub mod threshold;
