@@ -294,6 +294,66 @@ fn replay_takes_the_settings_detect_takes() {
 }
 
 #[test]
+fn with_a_calibration_the_results_bag_holds_the_calibrated_ends() {
+    let tmp = tempfile::tempdir().unwrap();
+    let calibration = repo_root().join("launch-config/calibration.example.yaml");
+    let bag = tmp.path().join("calibrated");
+    let output = fiber_ends(args![
+        "replay",
+        &testdata("mono8_mcap"),
+        "--calibration",
+        &calibration,
+        "--output-frame",
+        "gripper_1",
+        "--out",
+        &bag
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let set = fiber_ends::calibration::CalibrationSet::load(&calibration).unwrap();
+    let model = set.get(None).unwrap();
+    let read = read_with_rosbags(&bag);
+    let mut checked = 0;
+    for message in read["messages"].as_array().unwrap() {
+        let msg = &message["message"];
+        assert_eq!(msg["header"]["frame_id"], "gripper_1");
+        assert_eq!(msg["calibration_name"], set.active_name().unwrap());
+        for fiber in msg["fibers"].as_array().unwrap() {
+            for (px, end) in fiber["ends_px"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .zip(fiber["ends"].as_array().unwrap())
+            {
+                let Some(x) = px["x"].as_f64() else { continue };
+                let y = px["y"].as_f64().unwrap();
+                let expected = model.pixel_to_frame([x, y], "gripper_1", None).unwrap();
+                for (axis, value) in ["x", "y", "z"].iter().zip(expected) {
+                    let got = end[*axis].as_f64().unwrap();
+                    assert!((got - value).abs() < 1e-12, "{axis}: {got} vs {value}");
+                }
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 0);
+
+    let output = fiber_ends(args![
+        "replay",
+        &testdata("mono8_mcap"),
+        "--calibration",
+        &calibration,
+        "--output-frame",
+        "nowhere"
+    ]);
+    assert!(!output.status.success());
+    assert!(
+        stderr(&output).contains("output_frame `nowhere`"),
+        "{}",
+        stderr(&output)
+    );
+}
+
+#[test]
 fn several_image_topics_without_topic_is_an_error_listing_them() {
     let output = fiber_ends(args!["replay", &testdata("two_cameras_mcap")]);
     assert!(!output.status.success());

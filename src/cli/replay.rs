@@ -14,9 +14,11 @@ use super::settings::DetectorArgs;
 use crate::bag::{self, Bag, BagError, BagMessage, ResultBagWriter};
 use crate::detector::{Detection, GrayImage};
 use crate::interfaces::cdr::{from_cdr_bytes, to_cdr_bytes};
-use crate::interfaces::endpoints::{endpoints_message, FrameCounters, ScaledPixels};
+use crate::interfaces::endpoints::{endpoints_message, FrameCounters, PixelMapper, ScaledPixels};
 use crate::interfaces::image_convert::{compressed_to_gray, image_to_gray, ConvertLimits};
 use crate::interfaces::{CompressedImage, FiberEndpoints, Header, Image, RosMessage};
+use crate::ros::calibrated::{load_calibration, CalibratedMapper};
+use crate::ros::params::NodeSettings;
 
 /// Topic the results bag carries, as the node publishes it.
 pub const RESULTS_TOPIC: &str = "/fiber_ends/endpoints";
@@ -47,9 +49,31 @@ pub struct ReplayArgs {
     pub outputs: Vec<PathBuf>,
     #[command(flatten)]
     pub detector: DetectorArgs,
-    /// Pixel-to-stage calibration file for the `ends` of the results bag.
+    /// Calibration file (as the node's `calibration_file`): the results bag's `ends` are then
+    /// in --output-frame instead of scaled pixels.
     #[arg(long, value_name = "FILE")]
     pub calibration: Option<PathBuf>,
+    /// Which calibration of the file; default: the file's active one.
+    #[arg(long, value_name = "NAME", requires = "calibration")]
+    pub calibration_name: Option<String>,
+    /// Frame of the calibrated `ends`: the table frame or one of the calibration's grippers.
+    #[arg(
+        long,
+        value_name = "FRAME",
+        default_value = "xy_table",
+        requires = "calibration"
+    )]
+    pub output_frame: String,
+    /// XY-table position the images were taken at, meters (default: the calibration's
+    /// reference position).
+    #[arg(
+        long,
+        value_name = "X,Y,Z",
+        value_delimiter = ',',
+        num_args = 3,
+        requires = "calibration"
+    )]
+    pub table_position: Option<Vec<f64>>,
     /// Scale of `ends` without a calibration (frame `camera_pixels_scaled`).
     #[arg(long, default_value_t = DEFAULT_METERS_PER_PIXEL)]
     pub meters_per_pixel: f64,
@@ -158,6 +182,25 @@ fn decode_frame(
     }
 }
 
+/// The calibrated mapping the node would use with the same file and frame, or scaled pixels.
+fn pixel_mapper(args: &ReplayArgs) -> Result<Box<dyn PixelMapper>, ReplayError> {
+    let Some(file) = &args.calibration else {
+        let scaled = ScaledPixels::new(args.meters_per_pixel).map_err(ReplayError::Usage)?;
+        return Ok(Box::new(scaled));
+    };
+    let settings = NodeSettings {
+        calibration_file: file.display().to_string(),
+        calibration_name: args.calibration_name.clone().unwrap_or_default(),
+        output_frame: args.output_frame.clone(),
+        table_position: args.table_position.clone().unwrap_or_default(),
+        ..NodeSettings::default()
+    };
+    let active = load_calibration(&settings)
+        .map_err(|reason| ReplayError::Config(format!("{}: {reason}", file.display())))?
+        .ok_or_else(|| ReplayError::Usage("--calibration needs a file name".into()))?;
+    Ok(Box::new(CalibratedMapper::new(active, &settings)))
+}
+
 fn progress_bar(total: u64) -> ProgressBar {
     if !std::io::stderr().is_terminal() {
         return ProgressBar::hidden();
@@ -173,15 +216,8 @@ fn progress_bar(total: u64) -> ProgressBar {
 
 /// Runs the replay; see [`ReplayArgs`]. Returns the counts, or why it could not finish.
 pub fn run(args: ReplayArgs) -> Result<ReplaySummary, ReplayError> {
-    if args.calibration.is_some() {
-        return Err(ReplayError::Usage(
-            "--calibration is not supported by replay yet; results use --meters-per-pixel \
-             (frame camera_pixels_scaled)"
-                .into(),
-        ));
-    }
     let config = args.detector.resolve().map_err(ReplayError::Config)?;
-    let mapper = ScaledPixels::new(args.meters_per_pixel).map_err(ReplayError::Usage)?;
+    let mapper = pixel_mapper(&args)?;
     let bag = Bag::open(&args.bag)?;
     let topic = bag.image_topic(args.topic.as_deref())?.clone();
     let mut outputs = args
@@ -236,7 +272,7 @@ pub fn run(args: ReplayArgs) -> Result<ReplaySummary, ReplayError> {
                     detect_ms,
                     processing,
                 },
-                &mapper,
+                mapper.as_ref(),
                 &topic.name,
             )?;
         }
@@ -279,7 +315,7 @@ fn write_result(
     index: u64,
     detection: &Detection,
     timing: Timing,
-    mapper: &ScaledPixels,
+    mapper: &dyn PixelMapper,
     topic: &str,
 ) -> Result<(), ReplayError> {
     match output {
