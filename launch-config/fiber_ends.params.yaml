@@ -15,8 +15,47 @@
       min_major_axis_ratio: 0.3
       # Objects with fewer pixels are dropped before the ratio rule.
       min_object_pixels: 0
-      # End selection method: paper.
+      # End selection method: paper (the paper's principal-axis rule) or graph
+      # (longest geodesic path of the pruned skeleton graph, with entanglement
+      # flags; settings below).
       method: paper
+      # Settings of the graph method; widths are local fiber widths.
+      graph:
+        # End branches shorter than this many widths are fibril tails, pruned.
+        spur_factor: 1.5
+        # At a junction meeting only end branches shorter than this many widths, the
+        # straightest is the end and the others are tails.
+        tip_fork_max_widths: 4.0
+        # Widths of centreline taken off each end before tip extension.
+        tip_trim_widths: 0.5
+        # Widths of centreline the end tangent is fitted over (at least 3 px).
+        tangent_fit_widths: 1.5
+        # A tip is extended by at most this many widths plus 2 px.
+        max_tip_extension_widths: 1.5
+        # A branch at least this many widths long is a strand (for entanglement).
+        strand_min_widths: 2.5
+        # End branches thinner than this fraction of the median width are fibrils.
+        fibril_width_ratio: 0.6
+        # Junctions closer than this many junction widths are one crossing.
+        junction_merge_widths: 2.0
+        # Area above this multiple of width x (length + width): more than one fiber.
+        max_area_ratio: 2.0
+        # Largest turn through a junction of branches of the same fiber, degrees.
+        crossing_max_turn_deg: 35.0
+        # Half-length of the chords compared to find kinks, px.
+        kink_window_px: 6.0
+        # Sharper direction changes are kinks, degrees.
+        kink_angle_deg: 45.0
+        # Spacing of the width profile along the centreline, px.
+        width_profile_step_px: 5.0
+        # Grasp points lie this far inward from each end, px.
+        grasp_offset_px: 20.0
+        # Radius around a grasp point that must be free of other objects, px.
+        clearance_radius_px: 12.0
+        # Shorter fibers are not graspable, px.
+        min_graspable_length_px: 60.0
+        # Ends this close to the image edge are border ends, px.
+        border_margin_px: 2.0
 
     # Input sensor_msgs/Image topic (start-up only).
     image_topic: /camera/image_raw

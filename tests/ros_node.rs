@@ -10,8 +10,6 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use fiber_ends::detector::{detect, DetectorConfig};
-use fiber_ends::interfaces::image_convert::dynamic_to_gray;
 use serde_json::Value;
 use support::{domain_id, peer, ros_env, ProcessGuard};
 
@@ -184,20 +182,18 @@ fn raw_frame(png: &Path, encoding: &str, dir: &Path) -> PathBuf {
 }
 
 /// What `fiber-ends detect --json` gives for the image: the ends of every fiber, pixels.
-/// The CLI when it has the subcommand, else the library call it wraps (same
-/// decoding, same default configuration).
 fn reference_ends(png: &Path) -> Vec<Vec<[f64; 2]>> {
     let cli = Command::new(env!("CARGO_BIN_EXE_fiber-ends"))
         .args(["detect", "--json"])
         .arg(png)
         .output()
         .unwrap();
-    let json: Value = if cli.status.success() {
-        serde_json::from_slice(&cli.stdout).unwrap()
-    } else {
-        let gray = dynamic_to_gray(image::open(png).unwrap());
-        serde_json::to_value(detect(&gray, &DetectorConfig::default())).unwrap()
-    };
+    assert!(
+        cli.status.success(),
+        "fiber-ends detect failed: {}",
+        String::from_utf8_lossy(&cli.stderr)
+    );
+    let json: Value = serde_json::from_slice(&cli.stdout).unwrap();
     json["fibers"]
         .as_array()
         .unwrap()

@@ -9,7 +9,9 @@ uint32 SINGLE_ENDPOINT = 2
 uint32 ENTANGLED = 4
 # The fiber crosses another fiber (overlapping objects).
 uint32 CROSSING = 8
-# Bits 16..31 are reserved for future detector methods.
+# An end lies at the image edge, so the fiber is cut there (TOUCHES_BORDER is set too).
+uint32 BORDER_END = 16
+# Bits 5..31 are reserved for future detector methods.
 
 # Index of the fiber in this message, 0-based (the detector's raster order).
 uint32 id

@@ -107,8 +107,8 @@ pub fn flag_bit(flag: FiberFlag) -> u32 {
         FiberFlag::SingleEndpoint => Fiber::SINGLE_ENDPOINT,
         FiberFlag::Entangled => Fiber::ENTANGLED,
         FiberFlag::Crossing => Fiber::CROSSING,
-        // The message has no bit for which end is cut; a border end always touches the border.
-        FiberFlag::BorderEnd => Fiber::TOUCHES_BORDER,
+        // A border end always touches the border; planners checking only that bit stay safe.
+        FiberFlag::BorderEnd => Fiber::BORDER_END | Fiber::TOUCHES_BORDER,
     }
 }
 

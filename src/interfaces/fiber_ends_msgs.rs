@@ -30,6 +30,7 @@ impl Fiber {
     pub const SINGLE_ENDPOINT: u32 = 2;
     pub const ENTANGLED: u32 = 4;
     pub const CROSSING: u32 = 8;
+    pub const BORDER_END: u32 = 16;
 }
 
 /// `fiber_ends_msgs/msg/FiberEndpoints`: every fiber found in one image.
