@@ -3,8 +3,8 @@
 # frames, measured by an rclpy peer; also the node's peak RSS (VmHWM).
 #
 # Usage: tests/bench/node_latency.sh [IMAGE.png] [-- extra node_latency.py args]
-# Defaults: testdata/dry_straight_1600x1200.png when present, else a synthetic
-# frame; 300 frames, best-effort. Uses the release build, a private
+# Defaults: testdata/dry_straight_1600x1200.png when present, else a frame made
+# by `fiber-ends synth --scenario dry_straight`; 300 frames, best-effort. Uses the release build, a private
 # ROS_DOMAIN_ID and loopback-only discovery.
 set -euo pipefail
 
@@ -23,6 +23,10 @@ image="${1:-$root/testdata/dry_straight_1600x1200.png}"
 bin="$root/target/release/fiber-ends"
 
 work="$(mktemp -d)"
+if [[ ! -f "$image" ]]; then
+    "$bin" synth --scenario dry_straight --n 1 --name frame --out "$work" >/dev/null
+    image="$work/frame.png"
+fi
 node_pid=""
 cleanup() {
     if [[ -n "$node_pid" ]]; then kill "$node_pid" 2>/dev/null || true; wait "$node_pid" 2>/dev/null || true; fi
@@ -30,7 +34,7 @@ cleanup() {
 }
 trap cleanup EXIT
 
-# Raw mono8 bytes of the image (or a synthetic frame with dark strokes).
+# Raw mono8 bytes of the image.
 python - "$image" "$work/frame.raw" <<'PY'
 import os, sys
 src, out = sys.argv[1], sys.argv[2]
@@ -65,16 +69,7 @@ if os.path.exists(src):
         rows.append(bytes(line)); prev = line
     open(out, "wb").write(b"".join(rows))
 else:
-    img = bytearray([200]) * (w * h)
-    for k in range(8):
-        x0, y0 = 100 + 170 * k, 150 + 90 * k
-        for t in range(600):
-            x, y = x0 + t // 2, y0 + t // 3
-            for dy in range(-3, 4):
-                for dx in range(-3, 4):
-                    if 0 <= x + dx < w and 0 <= y + dy < h:
-                        img[(y + dy) * w + x + dx] = 50
-    open(out, "wb").write(bytes(img))
+    sys.exit(f"{src}: no such image")
 print(f"{w}x{h}", file=sys.stderr)
 PY
 
