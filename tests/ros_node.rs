@@ -486,7 +486,8 @@ fn parameters_are_listed_got_and_set_and_a_valid_set_changes_the_next_result() {
 }
 
 #[test]
-fn malformed_images_are_each_logged_once_and_the_next_good_frame_is_processed() {
+fn malformed_images_are_each_logged_once_to_stderr_and_rosout_and_the_next_good_frame_is_processed()
+{
     let mut node = NodeRun::start(6, &[]);
     let png = test_image("dry_straight_1600x1200.png", false, node.dir());
     let spec = raw_frame(&png, "mono8", node.dir());
@@ -517,6 +518,20 @@ fn malformed_images_are_each_logged_once_and_the_next_good_frame_is_processed() 
         );
         assert!(lines[0].contains(needle), "{}", lines[0]);
         assert!(lines[0].starts_with("[ERROR]"), "{}", lines[0]);
+        // The same line went to /rosout, at level ERROR (40).
+        let rosout = event(&events, "rosout")["logs"].as_array().unwrap();
+        let on_rosout: Vec<&Value> = rosout
+            .iter()
+            .filter(|l| {
+                l["msg"]
+                    .as_str()
+                    .unwrap()
+                    .contains(&format!("stamped {stamp}"))
+            })
+            .collect();
+        assert_eq!(on_rosout.len(), 1, "{stamp} on /rosout: {rosout:?}");
+        assert_eq!(on_rosout[0]["level"], 40);
+        assert_eq!(on_rosout[0]["name"], "fiber_ends");
     }
 }
 

@@ -281,9 +281,15 @@ def params(node, args):
 
 
 def malformed(node, args):
+    from rcl_interfaces.msg import Log
+
     good = load_frame(args.spec)
     pub = node.create_publisher(Image, args.topic, image_qos("reliable"))
     results = Collector(node)
+    logs = []
+    node.create_subscription(Log, "/rosout", logs.append, QoSProfile(
+        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        history=HistoryPolicy.KEEP_LAST, depth=1000))
     if not spin_until(node, lambda: pub.get_subscription_count() > 0, args.timeout):
         emit(event="timeout", what="node subscription")
         return 1
@@ -324,6 +330,9 @@ def malformed(node, args):
         seq += 1
         if spin_until(node, lambda: answered(), 1.0):
             emit(event="result", **endpoints_json(answered()[0]))
+            spin_until(node, lambda: False, 1.0)
+            emit(event="rosout", logs=[{"level": m.level, "name": m.name, "msg": m.msg}
+                                       for m in logs if m.name != node.get_name()])
             return 0
     emit(event="timeout", what="good frame result")
     return 1
