@@ -61,6 +61,15 @@ impl ScaledPixels {
     }
 }
 
+impl Default for ScaledPixels {
+    /// 1 µm per pixel.
+    fn default() -> Self {
+        ScaledPixels {
+            meters_per_pixel: 1e-6,
+        }
+    }
+}
+
 impl PixelMapper for ScaledPixels {
     fn output_frame(&self) -> &str {
         Self::FRAME

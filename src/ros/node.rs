@@ -68,14 +68,8 @@ pub fn mapper_for(state: &NodeState) -> Box<dyn PixelMapper> {
     if let Some(active) = &state.calibration {
         return Box::new(CalibratedMapper::new(active.clone(), &state.settings));
     }
-    match ScaledPixels::new(state.settings.meters_per_pixel) {
-        Ok(m) => Box::new(m),
-        // with_param refuses such values; the default is the fallback of last resort.
-        Err(_) => Box::new(
-            ScaledPixels::new(NodeSettings::default().meters_per_pixel)
-                .unwrap_or_else(|_| unreachable!()),
-        ),
-    }
+    // with_param refuses bad scales; the default scale is only a last resort.
+    Box::new(ScaledPixels::new(state.settings.meters_per_pixel).unwrap_or_default())
 }
 
 /// Answers one PixelToStage request.
@@ -486,43 +480,21 @@ fn start_pixel_to_stage(
     shared: &Shared<NodeState>,
     log: &Arc<Logger>,
 ) -> Result<(), String> {
-    let qos = QosProfile::publisher_default()
-        .reliability_reliable(WhenFull::DEFAULT)
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 10 });
-    let t = services::PIXEL_TO_STAGE;
-    let server = node
-        .create_server::<PixelToStageRequest, PixelToStageResponse>(
-            ServiceMapping::Enhanced,
-            &ros_name(&topics.pixel_to_stage)?,
-            &ServiceTypeName::new(t.package, t.name),
-            qos.clone(),
-            qos,
-        )
-        .map_err(|e| format!("service {}: {e:?}", topics.pixel_to_stage))?;
-    let (shared, log, name) = (shared.clone(), log.clone(), topics.pixel_to_stage.clone());
-    std::thread::Builder::new()
-        .name("pixel-to-stage".into())
-        .spawn(move || loop {
-            match block_on(server.async_receive_request()) {
-                Ok((id, request)) => {
-                    let mapper = mapper_for(&lock(&shared));
-                    let response = pixel_to_stage(mapper.as_ref(), &request);
-                    if !response.success {
-                        log.warn(&format!("{name}: refused: {}", response.message));
-                    }
-                    if let Err(e) = server.send_response(id, response) {
-                        log.warn(&format!("{name}: cannot send the response: {e:?}"));
-                    }
-                }
-                Err(e) => {
-                    log.warn(&format!("{name}: cannot read a request: {e:?}"));
-                    std::thread::sleep(Duration::from_millis(10));
-                }
+    let (shared, refusal_log, name) = (shared.clone(), log.clone(), topics.pixel_to_stage.clone());
+    serve(
+        node,
+        &topics.pixel_to_stage,
+        services::PIXEL_TO_STAGE,
+        log,
+        move |request: PixelToStageRequest| -> PixelToStageResponse {
+            let mapper = mapper_for(&lock(&shared));
+            let response = pixel_to_stage(mapper.as_ref(), &request);
+            if !response.success {
+                refusal_log.warn(&format!("{name}: refused: {}", response.message));
             }
-        })
-        .map_err(|e| e.to_string())?;
-    Ok(())
+            response
+        },
+    )
 }
 
 fn service_qos() -> QosProfile {
