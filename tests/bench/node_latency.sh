@@ -19,8 +19,14 @@ image="${1:-$root/testdata/dry_straight_1600x1200.png}"
 [[ $# -gt 0 ]] && shift
 [[ "${1:-}" == "--" ]] && shift
 
-(cd "$root" && cargo build --release --quiet)
-bin="$root/target/release/fiber-ends"
+# PROFILE=debug measures the debug build instead (much slower detection).
+profile="${PROFILE:-release}"
+if [[ "$profile" == release ]]; then
+    (cd "$root" && cargo build --release --quiet)
+else
+    (cd "$root" && cargo build --quiet)
+fi
+bin="$root/target/$profile/fiber-ends"
 
 work="$(mktemp -d)"
 if [[ ! -f "$image" ]]; then
@@ -78,6 +84,6 @@ node_pid=$!
 
 python "$root/tests/bench/node_latency.py" --image "$work/frame.raw" "$@" | tee "$work/summary.json"
 peak_kb="$(awk '/VmHWM/ {print $2}' "/proc/$node_pid/status")"
-echo "node peak RSS (VmHWM): $((peak_kb / 1024)) MiB"
+echo "node peak RSS (VmHWM): $((peak_kb / 1024)) MiB ($profile build, load average: $(cut -d' ' -f1-3 /proc/loadavg))"
 echo "node log (warnings and errors):"
 sed -n '1,20p' "$work/node.log"

@@ -56,7 +56,8 @@ vpy="$venv/bin/python"
 # they were built on; point them at this venv's Python and NumPy instead.
 py_include="$("$vpy" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
 np_include="$("$vpy" -c 'import numpy; print(numpy.get_include())')"
-grep -rlZ --include='*.cmake' -e '/opt/python/cp311-cp311' "$venv/share" 2>/dev/null \
+# (grep finds nothing once patched: not an error on re-runs.)
+{ grep -rlZ --include='*.cmake' -e '/opt/python/cp311-cp311' "$venv/share" 2>/dev/null || true; } \
     | xargs -0 -r sed -i \
         -e "s#/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include#${np_include}#g" \
         -e "s#/opt/python/cp311-cp311/include/python3.11#${py_include}#g"
