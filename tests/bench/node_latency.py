@@ -98,9 +98,13 @@ def main():
         pub.publish(msg)
         rclpy.spin_once(node, timeout_sec=0)
     elapsed = time.monotonic() - start
-    end = time.monotonic() + 3.0
-    while time.monotonic() < end:
+    # Drain: results still coming in, until none arrived for 15 s (60 s at most).
+    end = time.monotonic() + 60.0
+    last_count, last_change = len(answered), time.monotonic()
+    while time.monotonic() < end and time.monotonic() - last_change < 15.0:
         rclpy.spin_once(node, timeout_sec=0.05)
+        if len(answered) != last_count:
+            last_count, last_change = len(answered), time.monotonic()
 
     lat = sorted(v * 1000.0 for v in answered.values())
     proc = sorted(v * 1000.0 for v in processing.values())
