@@ -10,8 +10,6 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use fiber_ends::detector::{detect, DetectorConfig};
-use fiber_ends::interfaces::image_convert::dynamic_to_gray;
 use serde_json::Value;
 use support::{domain_id, peer, ros_env, ProcessGuard};
 
@@ -184,20 +182,18 @@ fn raw_frame(png: &Path, encoding: &str, dir: &Path) -> PathBuf {
 }
 
 /// What `fiber-ends detect --json` gives for the image: the ends of every fiber, pixels.
-/// The CLI when it has the subcommand, else the library call it wraps (same
-/// decoding, same default configuration).
 fn reference_ends(png: &Path) -> Vec<Vec<[f64; 2]>> {
     let cli = Command::new(env!("CARGO_BIN_EXE_fiber-ends"))
         .args(["detect", "--json"])
         .arg(png)
         .output()
         .unwrap();
-    let json: Value = if cli.status.success() {
-        serde_json::from_slice(&cli.stdout).unwrap()
-    } else {
-        let gray = dynamic_to_gray(image::open(png).unwrap());
-        serde_json::to_value(detect(&gray, &DetectorConfig::default())).unwrap()
-    };
+    assert!(
+        cli.status.success(),
+        "fiber-ends detect failed: {}",
+        String::from_utf8_lossy(&cli.stderr)
+    );
+    let json: Value = serde_json::from_slice(&cli.stdout).unwrap();
     json["fibers"]
         .as_array()
         .unwrap()
@@ -490,7 +486,8 @@ fn parameters_are_listed_got_and_set_and_a_valid_set_changes_the_next_result() {
 }
 
 #[test]
-fn malformed_images_are_each_logged_once_and_the_next_good_frame_is_processed() {
+fn malformed_images_are_each_logged_once_to_stderr_and_rosout_and_the_next_good_frame_is_processed()
+{
     let mut node = NodeRun::start(6, &[]);
     let png = test_image("dry_straight_1600x1200.png", false, node.dir());
     let spec = raw_frame(&png, "mono8", node.dir());
@@ -521,6 +518,20 @@ fn malformed_images_are_each_logged_once_and_the_next_good_frame_is_processed() 
         );
         assert!(lines[0].contains(needle), "{}", lines[0]);
         assert!(lines[0].starts_with("[ERROR]"), "{}", lines[0]);
+        // The same line went to /rosout, at level ERROR (40).
+        let rosout = event(&events, "rosout")["logs"].as_array().unwrap();
+        let on_rosout: Vec<&Value> = rosout
+            .iter()
+            .filter(|l| {
+                l["msg"]
+                    .as_str()
+                    .unwrap()
+                    .contains(&format!("stamped {stamp}"))
+            })
+            .collect();
+        assert_eq!(on_rosout.len(), 1, "{stamp} on /rosout: {rosout:?}");
+        assert_eq!(on_rosout[0]["level"], 40);
+        assert_eq!(on_rosout[0]["name"], "fiber_ends");
     }
 }
 
