@@ -16,7 +16,7 @@ use std::time::Duration;
 
 use futures::executor::block_on;
 use ros2_client::{
-    qos::{Durability, History, WhenFull},
+    qos::{Durability, History},
     Node, QosProfile, ServiceMapping, ServiceTypeName,
 };
 
@@ -29,7 +29,7 @@ use crate::interfaces::{
 
 use super::calibrated::ActiveCalibration;
 use super::logging::Logger;
-use super::node::{lock, message_type, ros_name, NodeState, Shared};
+use super::node::{lock, message_type, ros_name, service_qos, NodeState, Shared};
 
 fn refused(message: String) -> SetCalibrationResponse {
     SetCalibrationResponse {
@@ -237,13 +237,6 @@ pub struct Names<'a> {
     pub set_calibration: &'a str,
     pub get_calibration: &'a str,
     pub table_position: &'a str,
-}
-
-fn service_qos() -> QosProfile {
-    QosProfile::publisher_default()
-        .reliability_reliable(WhenFull::DEFAULT)
-        .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 10 })
 }
 
 /// Starts both services and, when configured, the table position subscription.

@@ -514,6 +514,55 @@ fn start_pixel_to_stage(
     )
 }
 
+/// Reliable, volatile, keep-last 10: what rclpy service clients use.
+pub(super) fn service_qos() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::DEFAULT)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 10 })
+}
+
+/// Answers requests of one service on a thread of its own, with `answer`.
+fn serve<Req, Resp>(
+    node: &mut Node,
+    name: &str,
+    service: RosTypeName,
+    log: &Arc<Logger>,
+    answer: impl Fn(Req) -> Resp + Send + 'static,
+) -> Result<(), String>
+where
+    Req: ros2_client::Message + Clone + Send + 'static,
+    Resp: ros2_client::Message + Send + 'static,
+{
+    let server = node
+        .create_server::<Req, Resp>(
+            ServiceMapping::Enhanced,
+            &ros_name(name)?,
+            &ServiceTypeName::new(service.package, service.name),
+            service_qos(),
+            service_qos(),
+        )
+        .map_err(|e| format!("service {name}: {e:?}"))?;
+    let (log, name) = (log.clone(), name.to_string());
+    std::thread::Builder::new()
+        .name(format!("service {name}"))
+        .spawn(move || loop {
+            match block_on(server.async_receive_request()) {
+                Ok((id, request)) => {
+                    if let Err(e) = server.send_response(id, answer(request)) {
+                        log.warn(&format!("{name}: cannot send the response: {e:?}"));
+                    }
+                }
+                Err(e) => {
+                    log.warn(&format!("{name}: cannot read a request: {e:?}"));
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+            }
+        })
+        .map_err(|e| e.to_string())?;
+    Ok(())
+}
+
 fn describe(header: &Header) -> String {
     format!(
         "frame stamped {}.{:09} (frame_id `{}`)",
