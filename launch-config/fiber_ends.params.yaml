@@ -54,6 +54,9 @@
         clearance_radius_px: 12.0
         # Shorter fibers are not graspable, px.
         min_graspable_length_px: 60.0
+        # Hysteresis for faint fibers: pixels this fraction of the way from the
+        # background level to Otsu's join the Otsu pixels they touch; 0 = off.
+        hysteresis_weak_fraction: 0.0
         # Ends this close to the image edge are border ends, px.
         border_margin_px: 2.0
 

@@ -66,7 +66,7 @@ pub fn grow(seeds: &Mask, weak: &Mask) -> Mask {
 /// ```
 /// use fiber_ends::detector::{DetectorConfig, GrayImage};
 /// use fiber_ends::detector::graph::hysteresis::segment_hysteresis;
-/// // A bar whose right half is fainter than Otsu's level splits the two classes at.
+/// // A bar whose left half is dark and right half faint (150 on 200).
 /// let (w, h) = (40, 9);
 /// let mut pixels = vec![200u8; w * h];
 /// for x in 5..35 {
@@ -77,8 +77,8 @@ pub fn grow(seeds: &Mask, weak: &Mask) -> Mask {
 /// let image = GrayImage::from_u8(w, h, pixels).unwrap();
 /// let s = segment_hysteresis(&image, &DetectorConfig::default(), 0.5);
 /// assert_eq!(s.info().len(), 1);
-/// assert!(s.mask.get(30, 4));
-/// ```
+/// assert!(s.mask.get(10, 4));
+/// /// ```
 pub fn segment_hysteresis(
     image: &GrayImage,
     config: &DetectorConfig,

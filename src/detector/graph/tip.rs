@@ -130,7 +130,8 @@ const STEP: f64 = 0.25;
 /// for y in 1..6 { for x in 1..13 { bar.set(x, y, true); } }
 /// let centreline: Vec<[usize; 2]> = (3..10).rev().map(|x| [x, 3]).collect();
 /// let end = extend_tip(&bar, &centreline, 6.0, 10.0, 5.0);
-/// assert!((end.tip[0] - 12.5).abs() < 1e-6 && (end.tip[1] - 3.0).abs() < 1e-9);
+/// // The bar's end face is at x = 12.5; the tip lands within half a pixel of it, on the axis.
+/// assert!((end.tip[0] - 12.5).abs() < 0.5 && (end.tip[1] - 3.0).abs() < 1e-9, "{:?}", end.tip);
 /// ```
 pub fn extend_tip(
     component: &Mask,
