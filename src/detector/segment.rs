@@ -30,6 +30,19 @@ impl Segmentation {
     }
 }
 
+/// The image thresholding works on: background-corrected when `median_window` is over 1
+/// (paper section 3.5), else the image itself.
+pub fn background_corrected<'a>(
+    image: &'a GrayImage,
+    config: &DetectorConfig,
+) -> std::borrow::Cow<'a, GrayImage> {
+    if config.median_window > 1 {
+        std::borrow::Cow::Owned(correct_background(image, config.median_window))
+    } else {
+        std::borrow::Cow::Borrowed(image)
+    }
+}
+
 /// Segments `image` into fiber components with `config`'s polarity,
 /// background window (`median_window`, 0 = off), `min_object_pixels` and
 /// `min_major_axis_ratio`:
@@ -60,13 +73,8 @@ impl Segmentation {
 /// assert_eq!(s.info()[0].pixel_count, 20);
 /// ```
 pub fn segment(image: &GrayImage, config: &DetectorConfig) -> Segmentation {
-    let corrected;
-    let input = if config.median_window > 1 {
-        corrected = correct_background(image, config.median_window);
-        &corrected
-    } else {
-        image
-    };
+    let input = background_corrected(image, config);
+    let input = input.as_ref();
     let thresholded = threshold(input, config.polarity);
     let filled = fill_holes(&thresholded.fibers);
     let components =

@@ -5,9 +5,9 @@
 //! A faint fiber's edges and its tapering tips fall below Otsu's level, so the plain threshold
 //! breaks it up and shortens it; noise alone rarely makes a weak pixel connected to a seed.
 
-use crate::detector::background::correct_background;
 use crate::detector::components::Components;
 use crate::detector::fill_holes::fill_holes;
+use crate::detector::segment::background_corrected;
 use crate::detector::segment::Segmentation;
 use crate::detector::threshold::threshold;
 use crate::detector::{DetectorConfig, GrayImage, Mask, Polarity};
@@ -78,19 +78,14 @@ pub fn grow(seeds: &Mask, weak: &Mask) -> Mask {
 /// let s = segment_hysteresis(&image, &DetectorConfig::default(), 0.5);
 /// assert_eq!(s.info().len(), 1);
 /// assert!(s.mask.get(10, 4));
-/// /// ```
+/// ```
 pub fn segment_hysteresis(
     image: &GrayImage,
     config: &DetectorConfig,
     weak_fraction: f64,
 ) -> Segmentation {
-    let corrected;
-    let input = if config.median_window > 1 {
-        corrected = correct_background(image, config.median_window);
-        &corrected
-    } else {
-        image
-    };
+    let input = background_corrected(image, config);
+    let input = input.as_ref();
     let strong = threshold(input, config.polarity);
     let darkness = smoothed_darkness(input, strong.polarity);
     let otsu = if strong.polarity == Polarity::Light {
