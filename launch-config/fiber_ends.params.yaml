@@ -13,6 +13,7 @@
       # Objects whose ellipse major axis is under this fraction of the largest
       # are dropped (paper section 3.1), in [0, 1].
       min_major_axis_ratio: 0.3
+      # (Paper method only; the graph method judges objects by graph.min_fiber_length_px.)
       # Objects with fewer pixels are dropped before the ratio rule.
       min_object_pixels: 0
       # End selection method: paper (the paper's principal-axis rule) or graph
@@ -59,6 +60,22 @@
         hysteresis_weak_fraction: 0.0
         # Ends this close to the image edge are border ends, px.
         border_margin_px: 2.0
+        # Objects with a shorter centreline are fines or debris, px (the graph method's
+        # replacement for the ratio rule above).
+        min_fiber_length_px: 40.0
+        # Objects shorter than this many mean widths are blobs (trash, dust).
+        min_aspect_ratio: 3.0
+        # Flat-field correct automatically when the lighting is measurably uneven.
+        auto_background: true
+        # Relative background range (max - min) / max above which it is corrected.
+        uneven_lighting_threshold: 0.2
+        # Otsu closer to the background than this many noise deviations: faint fibers,
+        # found by hysteresis on the smoothed image.
+        faint_separation_sigmas: 6.0
+        # Faint mode: seeds are this many smoothed-noise deviations from the background.
+        faint_seed_sigmas: 5.0
+        # Faint mode: connected pixels this many deviations from the background join them.
+        faint_grow_sigmas: 2.5
 
     # Input sensor_msgs/Image topic (start-up only).
     image_topic: /camera/image_raw

@@ -61,7 +61,8 @@ pub struct GraphParams {
     /// widths long (shorter ones are tails). Default `2.5`.
     pub strand_min_widths: f64,
     /// An end branch whose mean width is under this fraction of the component's median width is
-    /// a fibril, not a fiber. Default `0.6`.
+    /// a fibril, not a fiber: it is pruned when shorter than `tip_fork_max_widths` widths, and
+    /// never counts as a strand of an entanglement. Default `0.6`.
     pub fibril_width_ratio: f64,
     /// Junctions joined by a branch shorter than this many junction widths are one crossing
     /// (thinning splits an X into two junctions a bridge apart). Default `2.0`.
@@ -94,6 +95,30 @@ pub struct GraphParams {
     /// An end within this distance of the image edge is a border end (the fiber is cut there),
     /// px. Default `2`.
     pub border_margin_px: f64,
+    /// Objects whose centreline is shorter than this are fines or debris, not fibers, px.
+    /// The graph method uses this (and [`min_aspect_ratio`](Self::min_aspect_ratio)) instead of
+    /// the paper's rule relative to the largest object, which drops every fiber under 0.3x the
+    /// longest one although real samples span 0.6-7 mm. Default `40`.
+    pub min_fiber_length_px: f64,
+    /// Objects whose centreline length is under this multiple of their mean width are blobs
+    /// (trash, dust), not fibers. Default `3`.
+    pub min_aspect_ratio: f64,
+    /// Estimate the background on a coarse grid and flat-field correct the image when the
+    /// lighting is measurably uneven (wet droplets), without the user choosing a median window.
+    /// An explicit `median_window` replaces it. Default `true`.
+    pub auto_background: bool,
+    /// Relative range `(max - min) / max` of the background estimate above which the image is
+    /// corrected. Default `0.2`: dry images' vignetting stays under it, droplets go far over.
+    pub uneven_lighting_threshold: f64,
+    /// Otsu's level closer to the background level than this many noise deviations means the
+    /// fibers are faint, and they are found by hysteresis on the smoothed image. Default `6`.
+    pub faint_separation_sigmas: f64,
+    /// Faint mode: pixels this many deviations of the smoothed noise from the background seed
+    /// fibers. Default `5`.
+    pub faint_seed_sigmas: f64,
+    /// Faint mode: connected pixels this many deviations from the background join the seeds.
+    /// Default `2.5`.
+    pub faint_grow_sigmas: f64,
 }
 
 impl Default for GraphParams {
@@ -117,6 +142,13 @@ impl Default for GraphParams {
             min_graspable_length_px: 60.0,
             hysteresis_weak_fraction: 0.0,
             border_margin_px: 2.0,
+            min_fiber_length_px: 40.0,
+            min_aspect_ratio: 3.0,
+            auto_background: true,
+            uneven_lighting_threshold: 0.2,
+            faint_separation_sigmas: 6.0,
+            faint_seed_sigmas: 5.0,
+            faint_grow_sigmas: 2.5,
         }
     }
 }
@@ -144,6 +176,18 @@ impl GraphParams {
                 self.min_graspable_length_px,
             ),
             ("graph.border_margin_px", self.border_margin_px),
+            ("graph.min_fiber_length_px", self.min_fiber_length_px),
+            ("graph.min_aspect_ratio", self.min_aspect_ratio),
+            (
+                "graph.uneven_lighting_threshold",
+                self.uneven_lighting_threshold,
+            ),
+            (
+                "graph.faint_separation_sigmas",
+                self.faint_separation_sigmas,
+            ),
+            ("graph.faint_seed_sigmas", self.faint_seed_sigmas),
+            ("graph.faint_grow_sigmas", self.faint_grow_sigmas),
             (
                 "graph.hysteresis_weak_fraction",
                 self.hysteresis_weak_fraction,
@@ -210,7 +254,9 @@ pub struct DetectorConfig {
     /// (the default, as in the paper's dry images).
     pub median_window: usize,
     /// Components whose ellipse major axis is under this fraction of the
-    /// largest one are dropped (paper section 3.1). Default `0.3`.
+    /// largest one are dropped (paper section 3.1). Default `0.3`. Paper method only: the
+    /// graph method judges each object by its own length and shape
+    /// ([`GraphParams::min_fiber_length_px`]).
     pub min_major_axis_ratio: f64,
     /// Components with fewer pixels than this are dropped before the ratio
     /// rule, so a lone speck never sets the scale. Default `0` (the paper has no such rule).

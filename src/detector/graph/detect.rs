@@ -2,8 +2,8 @@
 //! skeleton-graph analysis of every kept component; beyond the paper (issue 6, "Ends" and the
 //! sections after it). Selected by `method: graph`.
 
+use super::segment::segment_graph;
 use super::{analyse_component, crop_where};
-use crate::detector::segment::segment;
 use crate::detector::thinning::thin;
 use crate::detector::{Detection, DetectorConfig, Fiber, FiberFlag, GrayImage, Polarity};
 
@@ -37,10 +37,16 @@ use crate::detector::{Detection, DetectorConfig, Fiber, FiberFlag, GrayImage, Po
 /// }
 /// ```
 pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
+    // Each object is judged by its own length and shape below, not relative to the largest.
+    let segmentation_config = DetectorConfig {
+        min_major_axis_ratio: 0.0,
+        ..config.clone()
+    };
+    let config = &segmentation_config;
     let segmentation = if config.graph.hysteresis_weak_fraction > 0.0 {
         super::hysteresis::segment_hysteresis(image, config, config.graph.hysteresis_weak_fraction)
     } else {
-        segment(image, config)
+        segment_graph(image, config).segmentation
     };
     let skeleton = thin(&segmentation.mask);
     let components = &segmentation.components;
@@ -59,6 +65,9 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
             &config.graph,
         );
         for graph_fiber in found {
+            if !is_fiber_sized(&graph_fiber, &config.graph) {
+                continue;
+            }
             let mut fiber = Fiber {
                 id: fibers.len() as u32,
                 pixel_count: info.pixel_count,
@@ -80,4 +89,16 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
         fibers_dark: segmentation.polarity == Polarity::Dark,
         fibers,
     }
+}
+
+/// Whether a found object is long and slender enough to be a fiber rather than a fine, a piece
+/// of trash or a dust blob. An entangled component is kept whatever its shape: it must be
+/// reported so that nobody grasps it blindly.
+fn is_fiber_sized(fiber: &super::GraphFiber, params: &crate::detector::GraphParams) -> bool {
+    if fiber.flags.contains(&FiberFlag::Entangled) {
+        return true;
+    }
+    let m = &fiber.measurements;
+    m.contour_length_px >= params.min_fiber_length_px
+        && m.contour_length_px >= params.min_aspect_ratio * m.mean_width_px
 }

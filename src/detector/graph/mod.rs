@@ -9,6 +9,7 @@ pub mod geodesic;
 pub mod hysteresis;
 pub mod measure;
 pub mod prune;
+pub mod segment;
 pub mod skeleton_graph;
 pub mod tip;
 

@@ -90,6 +90,9 @@ pub fn prune(skeleton: &Mask, distance: &DistanceMap, params: &GraphParams) -> P
     loop {
         let graph = SkeletonGraph::build(&skeleton);
         let mut doomed = tip_fork_tails(&graph, distance, params);
+        doomed.extend(fibril_tails(&graph, distance, params));
+        doomed.sort_unstable();
+        doomed.dedup();
         if doomed.is_empty() {
             doomed = (0..graph.branches.len())
                 .filter(|&b| is_spur(&graph, b, distance, params.spur_factor))
@@ -162,6 +165,59 @@ fn tip_fork_tails(
     }
     tails.sort_unstable();
     tails.dedup();
+    tails
+}
+
+/// End branches that are fibril bundles: far thinner than the fiber they grow out of.
+///
+/// Thinning gives a blunt tip with a fibril tail next to it two short end branches: the tip's
+/// stub and the tail. The spur rule would take the stub (it is shorter than a width) and keep the
+/// tail, which then passes for the fiber's end. A tail is recognised by its width instead: past
+/// the junction's own radius, its median width is under `fibril_width_ratio` of the component's
+/// median width. Only branches shorter than `tip_fork_max_widths` fiber widths are judged, so a long
+/// thin fiber crossing a thick one keeps its arms.
+fn fibril_tails(graph: &SkeletonGraph, distance: &DistanceMap, params: &GraphParams) -> Vec<usize> {
+    let mut all_widths: Vec<f64> = graph
+        .branches
+        .iter()
+        .flat_map(|b| b.path.iter().map(|p| distance.width_at(p[0], p[1])))
+        .collect();
+    if all_widths.is_empty() {
+        return Vec::new();
+    }
+    all_widths.sort_by(f64::total_cmp);
+    let component_width = all_widths[all_widths.len() / 2];
+    let mut tails = Vec::new();
+    for (b, branch) in graph.branches.iter().enumerate() {
+        let (s, e) = (&graph.nodes[branch.start], &graph.nodes[branch.end]);
+        let (junction, from_junction): (usize, Vec<[usize; 2]>) = match (s.kind, e.kind) {
+            (NodeKind::End, NodeKind::Junction) => {
+                (branch.end, branch.path.iter().rev().copied().collect())
+            }
+            (NodeKind::Junction, NodeKind::End) => (branch.start, branch.path.clone()),
+            _ => continue,
+        };
+        // Tips taper, so the junction next to one is narrower than the fiber: the length limit
+        // is in widths of the fiber.
+        if branch.length >= params.tip_fork_max_widths * component_width {
+            continue;
+        }
+        let jw = junction_width(graph, junction, distance);
+        // Skip the part of the branch still inside the body around the junction.
+        let skip = (0.5 * jw).ceil() as usize + 1;
+        let mut widths: Vec<f64> = from_junction
+            .iter()
+            .skip(skip)
+            .map(|p| distance.width_at(p[0], p[1]))
+            .collect();
+        if widths.len() < 3 {
+            continue;
+        }
+        widths.sort_by(f64::total_cmp);
+        if widths[widths.len() / 2] < params.fibril_width_ratio * component_width {
+            tails.push(b);
+        }
+    }
     tails
 }
 

@@ -1,0 +1,392 @@
+//! Segmentation for the graph method: flat-field correction when the lighting is measurably
+//! uneven, and for faint fibers a noise-aware threshold with hysteresis in place of Otsu; beyond
+//! the paper (issue 6, "Segmentation that holds up", extending sections 3.1 and 3.5).
+//!
+//! The paper leaves two decisions to the user: whether to run the 50x50 median (wet images) and
+//! whether Otsu's level means anything (it does not when the fibers are faint: on a histogram
+//! that is nearly all background noise Otsu splits the noise). Both are measured here instead.
+//!
+//! * Lighting: the background is estimated on a coarse grid (the median of each
+//!   [`BLOCK`]x[`BLOCK`] block, then a median over [`GRID_WINDOW`]x[`GRID_WINDOW`] blocks, so
+//!   fibers and reflections narrower than a few blocks do not pull it), and when its relative
+//!   range exceeds `uneven_lighting_threshold` the image is divided by its bilinear
+//!   interpolation, the flat-field formula of [`flat_field`](crate::detector::background::flat_field).
+//! * Contrast: the background's level and noise are the median and the scaled median absolute
+//!   deviation of the image. When Otsu's level lies closer to the background than
+//!   `faint_separation_sigmas` noise deviations, the image is smoothed (two 5x5 box passes)
+//!   and pixels `faint_seed_sigmas` deviations of the smoothed noise darker than the background
+//!   seed the fibers, which grow into connected pixels `faint_grow_sigmas` deviations darker.
+//!   Otherwise Otsu's mask is used as the paper does.
+
+use crate::detector::components::Components;
+use crate::detector::fill_holes::fill_holes;
+use crate::detector::graph::hysteresis::grow;
+use crate::detector::segment::{background_corrected, Segmentation};
+use crate::detector::threshold::threshold;
+use crate::detector::{DetectorConfig, GrayImage, Mask, Polarity};
+
+/// Side of the blocks whose medians form the coarse background grid, px.
+pub const BLOCK: usize = 16;
+/// Side of the median window over the grid, blocks (144 px at [`BLOCK`] 16: wider than any
+/// fiber at the cell's zooms, narrower than a droplet's gradient).
+pub const GRID_WINDOW: usize = 9;
+
+/// What [`segment_graph`] decided, with the segmentation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GraphSegmentation {
+    pub segmentation: Segmentation,
+    /// Relative range `(max - min) / max` of the coarse background estimate.
+    pub unevenness: f64,
+    /// Whether the image was flat-field corrected (automatically or by `median_window`).
+    pub corrected: bool,
+    /// Whether the fibers were found as faint ones (noise-aware hysteresis) instead of by Otsu.
+    pub faint: bool,
+}
+
+/// Segments `image` for the graph method; see the module documentation. An explicit
+/// `median_window` is honoured as in the paper pipeline and replaces the automatic correction.
+///
+/// ```
+/// use fiber_ends::detector::{DetectorConfig, GrayImage};
+/// use fiber_ends::detector::graph::segment::segment_graph;
+/// // A faint dark bar (12 levels) on a noisy background of 200: Otsu would split the noise.
+/// let (w, h) = (200, 120);
+/// let mut state = 12345u32;
+/// let mut noise = || {
+///     state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
+///     ((state >> 16) % 9) as i32 - 4
+/// };
+/// let pixels: Vec<u8> = (0..w * h)
+///     .map(|i| {
+///         let (x, y) = (i % w, i / w);
+///         let bar = (30..170).contains(&x) && (55..63).contains(&y);
+///         (200 - if bar { 12 } else { 0 } + noise()) as u8
+///     })
+///     .collect();
+/// let image = GrayImage::from_u8(w, h, pixels).unwrap();
+/// let s = segment_graph(&image, &DetectorConfig::default());
+/// assert!(s.faint);
+/// assert_eq!(s.segmentation.info().len(), 1);
+/// assert!(s.segmentation.mask.get(100, 59));
+/// ```
+pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegmentation {
+    let params = &config.graph;
+    let (corrected_image, unevenness, corrected) = if config.median_window > 1 {
+        (background_corrected(image, config).into_owned(), 0.0, true)
+    } else if params.auto_background {
+        let grid = CoarseBackground::estimate(image);
+        let unevenness = grid.unevenness();
+        if unevenness > params.uneven_lighting_threshold {
+            (grid.flatten(image), unevenness, true)
+        } else {
+            (image.clone(), unevenness, false)
+        }
+    } else {
+        (image.clone(), 0.0, false)
+    };
+    let input = &corrected_image;
+    let otsu = threshold(input, config.polarity);
+    let unit = input.to_unit_f32();
+    let noise = NoiseLevel::of(&unit);
+    let otsu_gap = (f64::from(noise.median) - otsu.level).abs();
+    let faint = otsu_gap < params.faint_separation_sigmas * f64::from(noise.sigma);
+    let (mask, polarity) = if faint {
+        faint_fibers(&unit, input.width(), input.height(), config)
+    } else {
+        (otsu.fibers, otsu.polarity)
+    };
+    let filled = fill_holes(&mask);
+    let components = Components::label(&filled).filter(config.min_object_pixels, 0.0);
+    GraphSegmentation {
+        segmentation: Segmentation {
+            mask: components.mask(),
+            components,
+            threshold: otsu.level,
+            polarity,
+        },
+        unevenness,
+        corrected,
+        faint,
+    }
+}
+
+/// The background level and noise of an image in unit intensities: the median and 1.4826 times
+/// the median absolute deviation (the standard deviation for Gaussian noise), robust to the
+/// fibers as long as they cover well under half of the image.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct NoiseLevel {
+    median: f32,
+    sigma: f32,
+}
+
+impl NoiseLevel {
+    fn of(values: &[f32]) -> NoiseLevel {
+        // Every few pixels are plenty for two order statistics and keep this cheap.
+        let step = (values.len() / 200_000).max(1);
+        let mut sample: Vec<f32> = values.iter().step_by(step).copied().collect();
+        if sample.is_empty() {
+            return NoiseLevel {
+                median: 0.0,
+                sigma: 0.0,
+            };
+        }
+        let mid = sample.len() / 2;
+        let median = *sample.select_nth_unstable_by(mid, f32::total_cmp).1;
+        for v in &mut sample {
+            *v = (*v - median).abs();
+        }
+        let mad = *sample.select_nth_unstable_by(mid, f32::total_cmp).1;
+        NoiseLevel {
+            median,
+            sigma: 1.4826 * mad,
+        }
+    }
+}
+
+/// Faint fibers by hysteresis on the smoothed image, and their polarity.
+fn faint_fibers(
+    unit: &[f32],
+    width: usize,
+    height: usize,
+    config: &DetectorConfig,
+) -> (Mask, Polarity) {
+    let params = &config.graph;
+    let smoothed = box_blur(&box_blur(unit, width, height, 2), width, height, 2);
+    let noise = NoiseLevel::of(&smoothed);
+    // Noise-free flat images have no faint fibers to find; keep sigma away from zero.
+    let sigma = noise.sigma.max(1.0 / 1024.0);
+    let seed = params.faint_seed_sigmas as f32 * sigma;
+    let weak = params.faint_grow_sigmas as f32 * sigma;
+    let polarity = match config.polarity {
+        Polarity::Auto => {
+            let darker = smoothed
+                .iter()
+                .filter(|&&v| v < noise.median - seed)
+                .count();
+            let lighter = smoothed
+                .iter()
+                .filter(|&&v| v > noise.median + seed)
+                .count();
+            if lighter > darker {
+                Polarity::Light
+            } else {
+                Polarity::Dark
+            }
+        }
+        forced => forced,
+    };
+    let contrast = |v: f32| match polarity {
+        Polarity::Light => v - noise.median,
+        _ => noise.median - v,
+    };
+    let seeds = Mask {
+        width,
+        height,
+        data: smoothed.iter().map(|&v| contrast(v) > seed).collect(),
+    };
+    let grow_into = Mask {
+        width,
+        height,
+        data: smoothed.iter().map(|&v| contrast(v) > weak).collect(),
+    };
+    (grow(&seeds, &grow_into), polarity)
+}
+
+/// Mean over the `(2 radius + 1)`-square around each pixel, edges replicated; running sums, so
+/// the cost does not depend on the radius.
+fn box_blur(values: &[f32], width: usize, height: usize, radius: usize) -> Vec<f32> {
+    let n = (2 * radius + 1) as f32;
+    let pass = |src: &[f32], len: usize, count: usize, at: &dyn Fn(usize, usize) -> usize| {
+        let mut out = vec![0.0f32; src.len()];
+        for line in 0..count {
+            let value = |i: isize| src[at(line, i.clamp(0, len as isize - 1) as usize)];
+            let mut sum: f32 = (-(radius as isize)..=radius as isize).map(value).sum();
+            for i in 0..len {
+                out[at(line, i)] = sum / n;
+                sum +=
+                    value(i as isize + radius as isize + 1) - value(i as isize - radius as isize);
+            }
+        }
+        out
+    };
+    let rows = pass(values, width, height, &|y, x| y * width + x);
+    pass(&rows, height, width, &|x, y| y * width + x)
+}
+
+/// The background on a coarse grid of block medians, median-filtered over the grid.
+struct CoarseBackground {
+    columns: usize,
+    rows: usize,
+    /// Unit intensities, row-major.
+    values: Vec<f32>,
+}
+
+impl CoarseBackground {
+    fn estimate(image: &GrayImage) -> CoarseBackground {
+        let (w, h) = (image.width(), image.height());
+        let unit = image.to_unit_f32();
+        let columns = w.div_ceil(BLOCK).max(1);
+        let rows = h.div_ceil(BLOCK).max(1);
+        let mut block_medians = vec![0.0f32; columns * rows];
+        let mut block = Vec::with_capacity(BLOCK * BLOCK);
+        for by in 0..rows {
+            for bx in 0..columns {
+                block.clear();
+                for y in by * BLOCK..((by + 1) * BLOCK).min(h) {
+                    block.extend_from_slice(
+                        &unit[y * w + bx * BLOCK..y * w + ((bx + 1) * BLOCK).min(w)],
+                    );
+                }
+                if !block.is_empty() {
+                    let mid = block.len() / 2;
+                    block_medians[by * columns + bx] =
+                        *block.select_nth_unstable_by(mid, f32::total_cmp).1;
+                }
+            }
+        }
+        let half = GRID_WINDOW as isize / 2;
+        let mut values = vec![0.0f32; columns * rows];
+        let mut window = Vec::with_capacity(GRID_WINDOW * GRID_WINDOW);
+        for gy in 0..rows as isize {
+            for gx in 0..columns as isize {
+                window.clear();
+                for y in (gy - half).max(0)..=(gy + half).min(rows as isize - 1) {
+                    for x in (gx - half).max(0)..=(gx + half).min(columns as isize - 1) {
+                        window.push(block_medians[y as usize * columns + x as usize]);
+                    }
+                }
+                let mid = window.len() / 2;
+                values[gy as usize * columns + gx as usize] =
+                    *window.select_nth_unstable_by(mid, f32::total_cmp).1;
+            }
+        }
+        CoarseBackground {
+            columns,
+            rows,
+            values,
+        }
+    }
+
+    /// `(max - min) / max` of the grid; 0 for a black image.
+    fn unevenness(&self) -> f64 {
+        let max = self.values.iter().copied().fold(f32::MIN, f32::max);
+        let min = self.values.iter().copied().fold(f32::MAX, f32::min);
+        if max <= 0.0 {
+            0.0
+        } else {
+            f64::from((max - min) / max)
+        }
+    }
+
+    /// The grid interpolated bilinearly at pixel `(x, y)`, block centres at the grid points.
+    fn at(&self, x: usize, y: usize) -> f32 {
+        let gx = ((x as f32 + 0.5) / BLOCK as f32 - 0.5).clamp(0.0, (self.columns - 1) as f32);
+        let gy = ((y as f32 + 0.5) / BLOCK as f32 - 0.5).clamp(0.0, (self.rows - 1) as f32);
+        let (x0, y0) = (gx.floor() as usize, gy.floor() as usize);
+        let (x1, y1) = ((x0 + 1).min(self.columns - 1), (y0 + 1).min(self.rows - 1));
+        let (fx, fy) = (gx - x0 as f32, gy - y0 as f32);
+        let v = |cx: usize, cy: usize| self.values[cy * self.columns + cx];
+        let top = v(x0, y0) * (1.0 - fx) + v(x1, y0) * fx;
+        let bottom = v(x0, y1) * (1.0 - fx) + v(x1, y1) * fx;
+        top * (1.0 - fy) + bottom * fy
+    }
+
+    /// `image * mean(background) / background`, rounded and clamped to the sample range.
+    fn flatten(&self, image: &GrayImage) -> GrayImage {
+        let mean = self.values.iter().sum::<f32>() / self.values.len() as f32;
+        let (w, h) = (image.width(), image.height());
+        let gain = |i: usize| mean / self.at(i % w, i / w).max(1.0 / 65535.0);
+        match image {
+            GrayImage::U8 { pixels, .. } => GrayImage::U8 {
+                width: w,
+                height: h,
+                pixels: pixels
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &p)| (f32::from(p) * gain(i) + 0.5).min(255.0) as u8)
+                    .collect(),
+            },
+            GrayImage::U16 { pixels, .. } => GrayImage::U16 {
+                width: w,
+                height: h,
+                pixels: pixels
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &p)| (f32::from(p) * gain(i) + 0.5).min(65535.0) as u16)
+                    .collect(),
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A bright background falling off by `depth` from left to right, with a dark bar of
+    /// `contrast` (fraction of the local background) across the middle.
+    fn ramp_with_bar(depth: f64, contrast: f64) -> GrayImage {
+        let (w, h) = (320, 200);
+        let pixels = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let light = 220.0 * (1.0 - depth * x as f64 / w as f64);
+                let bar = (40..280).contains(&x) && (96..104).contains(&y);
+                (light * if bar { 1.0 - contrast } else { 1.0 }).round() as u8
+            })
+            .collect();
+        GrayImage::from_u8(w, h, pixels).unwrap()
+    }
+
+    #[test]
+    fn even_lighting_is_left_alone() {
+        let s = segment_graph(&ramp_with_bar(0.0, 0.5), &DetectorConfig::default());
+        assert!(!s.corrected);
+        assert!(s.unevenness < 0.01, "{}", s.unevenness);
+        assert!(!s.faint);
+        assert_eq!(s.segmentation.info().len(), 1);
+    }
+
+    #[test]
+    fn a_steep_ramp_is_corrected_and_the_bar_found_whole() {
+        // With 60 % fall-off the dim right side is darker than the bar on the left.
+        let s = segment_graph(&ramp_with_bar(0.6, 0.4), &DetectorConfig::default());
+        assert!(s.corrected);
+        assert!(s.unevenness > 0.4, "{}", s.unevenness);
+        assert_eq!(s.segmentation.info().len(), 1);
+        let bar = &s.segmentation.info()[0];
+        assert_eq!((bar.bbox.x, bar.bbox.width), (40, 240));
+        assert_eq!((bar.bbox.y, bar.bbox.height), (96, 8));
+    }
+
+    #[test]
+    fn automatic_correction_can_be_turned_off() {
+        let mut config = DetectorConfig::default();
+        config.graph.auto_background = false;
+        let s = segment_graph(&ramp_with_bar(0.6, 0.4), &config);
+        assert!(!s.corrected);
+        // Uncorrected, the dim side is taken with the bar (or the bar is lost in it).
+        let whole_bar = s.segmentation.info().len() == 1 && s.segmentation.mask.count() == 240 * 8;
+        assert!(!whole_bar);
+    }
+
+    #[test]
+    fn noise_level_is_median_and_scaled_mad() {
+        let values: Vec<f32> = (0..1001).map(|i| (i % 7) as f32).collect();
+        let n = NoiseLevel::of(&values);
+        assert_eq!(n.median, 3.0);
+        assert!((n.sigma - 1.4826 * 2.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn box_blur_keeps_flat_images_and_spreads_a_spike() {
+        let mut v = vec![1.0f32; 49];
+        assert!(box_blur(&v, 7, 7, 2)
+            .iter()
+            .all(|&x| (x - 1.0).abs() < 1e-6));
+        v[24] = 26.0;
+        let b = box_blur(&v, 7, 7, 2);
+        assert!((b[24] - 2.0).abs() < 1e-5);
+        assert!((b[0] - 1.0).abs() < 1e-6);
+    }
+}
