@@ -67,6 +67,8 @@
         min_aspect_ratio: 3.0
         # Flat-field correct automatically when the lighting is measurably uneven.
         auto_background: true
+        # Join two objects whose ends face each other across a crack narrower than the fiber.
+        bridge_cracks: true
         # Relative background range (max - min) / max above which it is corrected.
         uneven_lighting_threshold: 0.2
         # Otsu closer to the background than this many noise deviations: faint fibers,

@@ -107,6 +107,9 @@ pub struct GraphParams {
     /// lighting is measurably uneven (wet droplets), without the user choosing a median window.
     /// An explicit `median_window` replaces it. Default `true`.
     pub auto_background: bool,
+    /// Join two objects whose skeleton ends face each other across a gap narrower than the
+    /// fiber (a crack or a light spot broke one fiber in two). Default `true`.
+    pub bridge_cracks: bool,
     /// Relative range `(max - min) / max` of the background estimate above which the image is
     /// corrected. Default `0.2`: dry images' vignetting stays under it, droplets go far over.
     pub uneven_lighting_threshold: f64,
@@ -145,6 +148,7 @@ impl Default for GraphParams {
             min_fiber_length_px: 40.0,
             min_aspect_ratio: 3.0,
             auto_background: true,
+            bridge_cracks: true,
             uneven_lighting_threshold: 0.2,
             faint_separation_sigmas: 6.0,
             faint_seed_sigmas: 5.0,

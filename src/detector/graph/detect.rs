@@ -2,8 +2,11 @@
 //! skeleton-graph analysis of every kept component; beyond the paper (issue 6, "Ends" and the
 //! sections after it). Selected by `method: graph`.
 
+use super::bridge::bridge_cracks;
 use super::segment::segment_graph;
 use super::{analyse_component, crop_where};
+use crate::detector::components::Components;
+use crate::detector::fill_holes::fill_holes;
 use crate::detector::thinning::thin;
 use crate::detector::{Detection, DetectorConfig, Fiber, FiberFlag, GrayImage, Polarity};
 
@@ -48,7 +51,18 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
     } else {
         segment_graph(image, config).segmentation
     };
-    let skeleton = thin(&segmentation.mask);
+    let mut segmentation = segmentation;
+    let mut skeleton = thin(&segmentation.mask);
+    if config.graph.bridge_cracks {
+        let mut mask = segmentation.mask.clone();
+        if bridge_cracks(&mut mask, &skeleton, &segmentation.components.labels) > 0 {
+            let components =
+                Components::label(&fill_holes(&mask)).filter(config.min_object_pixels, 0.0);
+            segmentation.mask = components.mask();
+            segmentation.components = components;
+            skeleton = thin(&segmentation.mask);
+        }
+    }
     let components = &segmentation.components;
     let mut fibers = Vec::new();
     for (k, info) in components.info.iter().enumerate() {
@@ -92,13 +106,13 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
 }
 
 /// Whether a found object is long and slender enough to be a fiber rather than a fine, a piece
-/// of trash or a dust blob. An entangled component is kept whatever its shape: it must be
-/// reported so that nobody grasps it blindly.
+/// of trash or a dust blob. An entangled component is kept whatever its shape when it is long
+/// enough (a tangle is not slender): it must be reported so that nobody grasps it blindly.
 fn is_fiber_sized(fiber: &super::GraphFiber, params: &crate::detector::GraphParams) -> bool {
-    if fiber.flags.contains(&FiberFlag::Entangled) {
-        return true;
-    }
     let m = &fiber.measurements;
-    m.contour_length_px >= params.min_fiber_length_px
-        && m.contour_length_px >= params.min_aspect_ratio * m.mean_width_px
+    let long_enough = m.contour_length_px >= params.min_fiber_length_px;
+    if fiber.flags.contains(&FiberFlag::Entangled) {
+        return long_enough;
+    }
+    long_enough && m.contour_length_px >= params.min_aspect_ratio * m.mean_width_px
 }

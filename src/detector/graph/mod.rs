@@ -2,6 +2,7 @@
 //! skeleton graph, tip extension, entanglement, grasp points and fiber measurements; beyond the
 //! paper (issue 6). [`analyse_component`] runs it on one connected component.
 
+pub mod bridge;
 pub mod detect;
 pub mod distance;
 pub mod entangle;

@@ -1,0 +1,238 @@
+//! Crack bridging: two objects whose skeleton ends face each other across a gap narrower than
+//! the fiber are one fiber broken by a crack or a light spot, and are joined; beyond the paper
+//! (issue 6, "Segmentation that holds up"; the paper's thresholding splits such fibers in two).
+//!
+//! A skeleton end lies about one fiber radius inside its tip, so two pieces of one fiber `w`
+//! wide separated by a gap `g` have skeleton ends about `w + g` apart, on one line, pointing at
+//! each other. Two different fibers that merely end near each other rarely do both.
+
+use crate::detector::Mask;
+
+/// How far apart, beyond one fiber width, two facing ends may be and still be bridged, px.
+pub const MAX_GAP_PX: f64 = 6.0;
+/// Largest angle between an end's outward direction and the line to the other end, degrees.
+pub const MAX_ANGLE_DEG: f64 = 30.0;
+/// Centreline length over which an end's direction is measured, px.
+const DIRECTION_STEPS: usize = 12;
+/// More ends than this (a noise-ridden mask) are not searched for pairs.
+const MAX_ENDS: usize = 4000;
+
+/// A skeleton end of one object: where it is, which way the fiber leaves through it, how wide
+/// the fiber is there.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct End {
+    at: [f64; 2],
+    outward: [f64; 2],
+    width: f64,
+    label: u32,
+}
+
+/// Joins the pieces of broken fibers in `mask`: for every pair of skeleton ends of different
+/// objects (`labels`, 0 = background) that face each other across a gap narrower than
+/// [`MAX_GAP_PX`] plus the fiber's width, a bar as wide as the narrower piece is drawn between
+/// them. Returns how many bridges were drawn; each end takes part in at most one.
+///
+/// ```
+/// use fiber_ends::detector::Mask;
+/// use fiber_ends::detector::components::Components;
+/// use fiber_ends::detector::thinning::thin;
+/// use fiber_ends::detector::graph::bridge::bridge_cracks;
+/// // A bar 5 px wide cut by a 2 px crack, and a parallel bar far enough below it.
+/// let mut mask = Mask::new(80, 30);
+/// for y in 5..10 {
+///     for x in (5..38).chain(40..75) { mask.set(x, y, true); }
+/// }
+/// for y in 20..25 { for x in 5..75 { mask.set(x, y, true); } }
+/// let labels = Components::label(&mask).labels;
+/// let bridges = bridge_cracks(&mut mask, &thin(&mask), &labels);
+/// assert_eq!(bridges, 1);
+/// assert!(mask.get(38, 7) && mask.get(39, 7));
+/// assert_eq!(Components::label(&mask).info.len(), 2);
+/// ```
+pub fn bridge_cracks(mask: &mut Mask, skeleton: &Mask, labels: &[u32]) -> usize {
+    let ends = skeleton_ends(mask, skeleton, labels);
+    if ends.len() > MAX_ENDS {
+        return 0;
+    }
+    let cos_max = MAX_ANGLE_DEG.to_radians().cos();
+    let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+    for (i, a) in ends.iter().enumerate() {
+        for (j, b) in ends.iter().enumerate().skip(i + 1) {
+            if a.label == b.label {
+                continue;
+            }
+            let d = [b.at[0] - a.at[0], b.at[1] - a.at[1]];
+            let dist = (d[0] * d[0] + d[1] * d[1]).sqrt();
+            if dist > a.width.min(b.width) + MAX_GAP_PX || dist < 1e-9 {
+                continue;
+            }
+            let line = [d[0] / dist, d[1] / dist];
+            let facing_a = a.outward[0] * line[0] + a.outward[1] * line[1];
+            let facing_b = -(b.outward[0] * line[0] + b.outward[1] * line[1]);
+            let opposed = -(a.outward[0] * b.outward[0] + a.outward[1] * b.outward[1]);
+            if facing_a >= cos_max && facing_b >= cos_max && opposed >= cos_max {
+                pairs.push((dist, i, j));
+            }
+        }
+    }
+    pairs.sort_by(|p, q| p.0.total_cmp(&q.0).then(p.1.cmp(&q.1)).then(p.2.cmp(&q.2)));
+    let mut used = vec![false; ends.len()];
+    let mut bridges = 0;
+    for (_, i, j) in pairs {
+        if used[i] || used[j] {
+            continue;
+        }
+        used[i] = true;
+        used[j] = true;
+        let radius = 0.5 * ends[i].width.min(ends[j].width);
+        draw_bar(mask, ends[i].at, ends[j].at, radius);
+        bridges += 1;
+    }
+    bridges
+}
+
+/// Every skeleton pixel with exactly one skeleton neighbour, with its outward direction (from
+/// the pixel [`DIRECTION_STEPS`] along the centreline towards the end) and the object's width
+/// across the centreline there.
+fn skeleton_ends(mask: &Mask, skeleton: &Mask, labels: &[u32]) -> Vec<End> {
+    let (w, h) = (skeleton.width, skeleton.height);
+    let neighbours = |x: usize, y: usize| -> Vec<[usize; 2]> {
+        let mut out = Vec::with_capacity(8);
+        for ny in y.saturating_sub(1)..=(y + 1).min(h - 1) {
+            for nx in x.saturating_sub(1)..=(x + 1).min(w - 1) {
+                if (nx, ny) != (x, y) && skeleton.get(nx, ny) {
+                    out.push([nx, ny]);
+                }
+            }
+        }
+        out
+    };
+    let mut ends = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            if !skeleton.get(x, y) || neighbours(x, y).len() != 1 {
+                continue;
+            }
+            // Walk inward along the chain of pixels with two neighbours.
+            let (mut previous, mut current) = ([x, y], [x, y]);
+            for _ in 0..DIRECTION_STEPS {
+                let next: Vec<[usize; 2]> = neighbours(current[0], current[1])
+                    .into_iter()
+                    .filter(|&p| p != previous && p != current)
+                    .collect();
+                match next.as_slice() {
+                    [only] => {
+                        previous = current;
+                        current = *only;
+                    }
+                    _ => break,
+                }
+            }
+            let d = [x as f64 - current[0] as f64, y as f64 - current[1] as f64];
+            let len = (d[0] * d[0] + d[1] * d[1]).sqrt();
+            if len < 3.0 {
+                continue;
+            }
+            let outward = [d[0] / len, d[1] / len];
+            let width = width_across(mask, current, outward);
+            ends.push(End {
+                at: [x as f64, y as f64],
+                outward,
+                width,
+                label: labels[y * w + x],
+            });
+        }
+    }
+    ends
+}
+
+/// Pixels of `mask` on the line through `at` across `direction`, counted outwards both ways.
+fn width_across(mask: &Mask, at: [usize; 2], direction: [f64; 2]) -> f64 {
+    let normal = [-direction[1], direction[0]];
+    let mut width = 1.0;
+    for sign in [-1.0, 1.0] {
+        for step in 1..200 {
+            let x = at[0] as f64 + sign * step as f64 * normal[0];
+            let y = at[1] as f64 + sign * step as f64 * normal[1];
+            let (xi, yi) = (x.round() as isize, y.round() as isize);
+            if !mask.get_padded(xi, yi) {
+                break;
+            }
+            width += 1.0;
+        }
+    }
+    width
+}
+
+/// Sets every pixel within `radius` (at least half a pixel) of the segment from `a` to `b`.
+fn draw_bar(mask: &mut Mask, a: [f64; 2], b: [f64; 2], radius: f64) {
+    let r = radius.max(0.75);
+    let x0 = (a[0].min(b[0]) - r).floor().max(0.0) as usize;
+    let y0 = (a[1].min(b[1]) - r).floor().max(0.0) as usize;
+    let x1 = ((a[0].max(b[0]) + r).ceil() as usize).min(mask.width - 1);
+    let y1 = ((a[1].max(b[1]) + r).ceil() as usize).min(mask.height - 1);
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let len2 = d[0] * d[0] + d[1] * d[1];
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            let p = [x as f64 - a[0], y as f64 - a[1]];
+            let t = if len2 > 0.0 {
+                ((p[0] * d[0] + p[1] * d[1]) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let q = [p[0] - t * d[0], p[1] - t * d[1]];
+            if q[0] * q[0] + q[1] * q[1] <= r * r {
+                mask.set(x, y, true);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::detector::components::Components;
+    use crate::detector::thinning::thin;
+
+    fn bars(rows: &[(std::ops::Range<usize>, std::ops::Range<usize>)]) -> Mask {
+        let mut mask = Mask::new(100, 40);
+        for (xs, ys) in rows {
+            for y in ys.clone() {
+                for x in xs.clone() {
+                    mask.set(x, y, true);
+                }
+            }
+        }
+        mask
+    }
+
+    fn bridged(mut mask: Mask) -> (usize, usize) {
+        let labels = Components::label(&mask).labels;
+        let skeleton = thin(&mask);
+        let n = bridge_cracks(&mut mask, &skeleton, &labels);
+        (n, Components::label(&mask).info.len())
+    }
+
+    #[test]
+    fn a_crack_across_a_wide_fiber_is_bridged() {
+        assert_eq!(bridged(bars(&[(5..48, 10..22), (51..95, 10..22)])), (1, 1));
+    }
+
+    #[test]
+    fn a_wide_gap_is_not_a_crack() {
+        assert_eq!(bridged(bars(&[(5..40, 10..15), (60..95, 10..15)])), (0, 2));
+    }
+
+    #[test]
+    fn side_by_side_ends_are_not_bridged() {
+        // Two parallel bars ending next to each other: the ends point the same way.
+        assert_eq!(bridged(bars(&[(5..50, 10..15), (5..50, 18..23)])), (0, 2));
+    }
+
+    #[test]
+    fn offset_ends_are_not_bridged() {
+        // Facing pieces, but shifted sideways by more than the fiber is wide.
+        assert_eq!(bridged(bars(&[(5..48, 5..10), (51..95, 20..25)])), (0, 2));
+    }
+}
