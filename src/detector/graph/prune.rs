@@ -167,14 +167,18 @@ fn tip_fork_tails(
 
 /// Clears the pixels of `branches`, except junction pixels.
 fn remove_branches(skeleton: &mut Mask, graph: &SkeletonGraph, branches: &[usize]) {
+    // One sorted list of every junction's pixels, searched once per path pixel: a large
+    // component has thousands of junctions, too many to ask each in turn.
+    let mut junction_pixels: Vec<(usize, usize)> = graph
+        .nodes
+        .iter()
+        .filter(|n| n.kind == NodeKind::Junction)
+        .flat_map(|n| n.pixels.iter().map(|p| (p[1], p[0])))
+        .collect();
+    junction_pixels.sort_unstable();
     for &b in branches {
         for &p in &graph.branches[b].path {
-            let keep = graph.nodes.iter().any(|n| {
-                n.kind == NodeKind::Junction
-                    && n.pixels
-                        .binary_search_by_key(&(p[1], p[0]), |q| (q[1], q[0]))
-                        .is_ok()
-            });
+            let keep = junction_pixels.binary_search(&(p[1], p[0])).is_ok();
             if !keep {
                 skeleton.set(p[0], p[1], false);
             }

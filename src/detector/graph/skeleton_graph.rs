@@ -7,8 +7,6 @@
 //! pixel already connects them, and counting the shortcut too would turn every staircase corner
 //! a thinning leaves into a false junction.
 
-use std::collections::HashSet;
-
 use crate::detector::Mask;
 
 /// What a node of the skeleton graph is.
@@ -150,56 +148,57 @@ impl SkeletonGraph {
     /// ```
     pub fn build(skeleton: &Mask) -> SkeletonGraph {
         let (width, height) = (skeleton.width, skeleton.height);
-        let index = |p: [usize; 2]| p[1] * width + p[0];
-        let mut neighbours: Vec<Vec<[usize; 2]>> = vec![Vec::new(); width * height];
-        for y in 0..height {
-            for x in 0..width {
-                if skeleton.get(x, y) {
-                    neighbours[y * width + x] = skeleton_neighbours(skeleton, x, y);
-                }
-            }
-        }
+        // Everything below is indexed by skeleton pixel (raster order), never by pixel of the
+        // box: a component as large as the image has a sparse skeleton, and per-pixel tables of
+        // its box cost more to allocate and fault in than the whole graph takes to build.
+        let pixels = SkeletonPixels::of(skeleton);
+        let count = pixels.flat.len();
+        let neighbours: Vec<u8> = (0..count)
+            .map(|i| {
+                let [x, y] = pixels.coords(i);
+                neighbour_bits(skeleton, x, y)
+            })
+            .collect();
+        let degree = |i: usize| neighbours[i].count_ones() as usize;
 
-        let mut node_of = vec![NO_NODE; width * height];
+        let mut node_of = vec![NO_NODE; count];
         let mut nodes: Vec<Node> = Vec::new();
-        for y in 0..height {
-            for x in 0..width {
-                let i = y * width + x;
-                if !skeleton.get(x, y) || node_of[i] != NO_NODE {
-                    continue;
-                }
-                let degree = neighbours[i].len();
-                let id = nodes.len();
-                let kind = match degree {
-                    0 => NodeKind::Isolated,
-                    1 => NodeKind::End,
-                    2 => continue,
-                    _ => NodeKind::Junction,
-                };
-                let mut pixels = vec![[x, y]];
-                node_of[i] = id;
-                if kind == NodeKind::Junction {
-                    // Flood the cluster of adjacent junction pixels.
-                    let mut k = 0;
-                    while k < pixels.len() {
-                        let p = pixels[k];
-                        for &q in &neighbours[index(p)] {
-                            let qi = index(q);
-                            if node_of[qi] == NO_NODE && neighbours[qi].len() >= 3 {
-                                node_of[qi] = id;
-                                pixels.push(q);
-                            }
-                        }
-                        k += 1;
-                    }
-                    pixels.sort_by_key(|p| (p[1], p[0]));
-                }
-                nodes.push(Node {
-                    kind,
-                    pixels,
-                    branches: Vec::new(),
-                });
+        let mut node_members: Vec<Vec<usize>> = Vec::new();
+        for i in 0..count {
+            if node_of[i] != NO_NODE {
+                continue;
             }
+            let id = nodes.len();
+            let kind = match degree(i) {
+                0 => NodeKind::Isolated,
+                1 => NodeKind::End,
+                2 => continue,
+                _ => NodeKind::Junction,
+            };
+            let mut members = vec![i];
+            node_of[i] = id;
+            if kind == NodeKind::Junction {
+                // Flood the cluster of adjacent junction pixels.
+                let mut k = 0;
+                while k < members.len() {
+                    let p = members[k];
+                    for q in pixels.neighbours_of(p, neighbours[p]) {
+                        if node_of[q] == NO_NODE && degree(q) >= 3 {
+                            node_of[q] = id;
+                            members.push(q);
+                        }
+                    }
+                    k += 1;
+                }
+                // Compact indices follow raster order.
+                members.sort_unstable();
+            }
+            nodes.push(Node {
+                kind,
+                pixels: members.iter().map(|&m| pixels.coords(m)).collect(),
+                branches: Vec::new(),
+            });
+            node_members.push(members);
         }
 
         let mut graph = SkeletonGraph {
@@ -208,69 +207,44 @@ impl SkeletonGraph {
             nodes,
             branches: Vec::new(),
         };
-        let mut walked: HashSet<(usize, usize)> = HashSet::new();
-        let mut on_branch = vec![false; width * height];
-        for id in 0..graph.nodes.len() {
-            for p in graph.nodes[id].pixels.clone() {
-                for &q in &neighbours[index(p)] {
-                    if node_of[index(q)] == id || walked.contains(&(index(p), index(q))) {
+        let mut walker = Walker {
+            pixels: &pixels,
+            neighbours: &neighbours,
+            node_of,
+            walked: vec![0u8; count],
+            on_branch: vec![false; count],
+        };
+        for (id, members) in node_members.iter().enumerate() {
+            for &p in members {
+                for (direction, q) in pixels.directed_neighbours(p, neighbours[p]) {
+                    if walker.node_of[q] == id || walker.walked[p] & (1 << direction) != 0 {
                         continue;
                     }
-                    let path = trace(p, q, &neighbours, &node_of, width);
-                    graph.add_branch(id, path, &node_of, &mut walked, &mut on_branch, width);
+                    let path = walker.trace(p, q);
+                    walker.add_branch(&mut graph, id, path);
                 }
             }
         }
 
         // What is left is closed rings of two-neighbour pixels.
-        for y in 0..height {
-            for x in 0..width {
-                let i = y * width + x;
-                if !skeleton.get(x, y) || node_of[i] != NO_NODE || on_branch[i] {
-                    continue;
-                }
-                let id = graph.nodes.len();
-                node_of[i] = id;
-                graph.nodes.push(Node {
-                    kind: NodeKind::LoopAnchor,
-                    pixels: vec![[x, y]],
-                    branches: Vec::new(),
-                });
-                let first = neighbours[i][0];
-                let path = trace([x, y], first, &neighbours, &node_of, width);
-                graph.add_branch(id, path, &node_of, &mut walked, &mut on_branch, width);
+        for (i, &bits) in neighbours.iter().enumerate() {
+            if walker.node_of[i] != NO_NODE || walker.on_branch[i] {
+                continue;
+            }
+            let id = graph.nodes.len();
+            walker.node_of[i] = id;
+            graph.nodes.push(Node {
+                kind: NodeKind::LoopAnchor,
+                pixels: vec![pixels.coords(i)],
+                branches: Vec::new(),
+            });
+            let first = pixels.neighbours_of(i, bits).next();
+            if let Some(first) = first {
+                let path = walker.trace(i, first);
+                walker.add_branch(&mut graph, id, path);
             }
         }
         graph
-    }
-
-    fn add_branch(
-        &mut self,
-        start: usize,
-        path: Vec<[usize; 2]>,
-        node_of: &[usize],
-        walked: &mut HashSet<(usize, usize)>,
-        on_branch: &mut [bool],
-        width: usize,
-    ) {
-        let index = |p: [usize; 2]| p[1] * width + p[0];
-        let n = path.len();
-        walked.insert((index(path[0]), index(path[1])));
-        walked.insert((index(path[n - 1]), index(path[n - 2])));
-        for &p in &path {
-            on_branch[index(p)] = true;
-        }
-        let end = node_of[index(path[n - 1])];
-        let id = self.branches.len();
-        self.nodes[start].branches.push(id);
-        self.nodes[end].branches.push(id);
-        let length = path.windows(2).map(|w| step_length(w[0], w[1])).sum();
-        self.branches.push(Branch {
-            start,
-            end,
-            path,
-            length,
-        });
     }
 
     /// Number of end-point nodes.
@@ -325,40 +299,371 @@ impl SkeletonGraph {
     }
 }
 
-/// Walks from node pixel `from` through its neighbour `first` along two-neighbour pixels until a
-/// node pixel is reached (or `from` again, on a ring).
-fn trace(
-    from: [usize; 2],
-    first: [usize; 2],
-    neighbours: &[Vec<[usize; 2]>],
-    node_of: &[usize],
+/// The skeleton pixels of a mask in raster order, found again from their coordinates by a
+/// binary search within their row.
+struct SkeletonPixels {
     width: usize,
-) -> Vec<[usize; 2]> {
-    let index = |p: [usize; 2]| p[1] * width + p[0];
-    let mut path = vec![from, first];
-    let (mut previous, mut current) = (from, first);
-    while node_of[index(current)] == NO_NODE {
-        let next = neighbours[index(current)]
-            .iter()
-            .copied()
-            .find(|&q| q != previous);
-        match next {
-            Some(q) => {
-                path.push(q);
-                previous = current;
-                current = q;
+    height: usize,
+    /// Flat indices `y * width + x`, ascending.
+    flat: Vec<usize>,
+    /// `row_start[y]..row_start[y + 1]`: the pixels of row `y`.
+    row_start: Vec<usize>,
+}
+
+impl SkeletonPixels {
+    fn of(mask: &Mask) -> Self {
+        let (width, height) = (mask.width, mask.height);
+        let mut flat = Vec::new();
+        let mut row_start = Vec::with_capacity(height + 1);
+        // Skeletons are sparse: test 64 pixels at once (a branch-free OR) and skip empty runs.
+        const RUN: usize = 64;
+        for (y, row) in mask
+            .data
+            .chunks_exact(width.max(1))
+            .take(height)
+            .enumerate()
+        {
+            row_start.push(flat.len());
+            for (r, run) in row.chunks(RUN).enumerate() {
+                if !run.iter().fold(false, |any, &set| any | set) {
+                    continue;
+                }
+                for (k, &set) in run.iter().enumerate() {
+                    if set {
+                        flat.push(y * width + r * RUN + k);
+                    }
+                }
             }
-            // Unreachable for a two-neighbour pixel; stop rather than loop.
-            None => break,
+        }
+        while row_start.len() <= height {
+            row_start.push(flat.len());
+        }
+        SkeletonPixels {
+            width,
+            height,
+            flat,
+            row_start,
         }
     }
-    path
+
+    #[inline]
+    fn coords(&self, i: usize) -> [usize; 2] {
+        let f = self.flat[i];
+        [f % self.width, f / self.width]
+    }
+
+    /// Index of the skeleton pixel `(x, y)`, if it is one.
+    #[inline]
+    fn index_of(&self, x: usize, y: usize) -> Option<usize> {
+        if x >= self.width || y >= self.height {
+            return None;
+        }
+        let (lo, hi) = (self.row_start[y], self.row_start[y + 1]);
+        let target = y * self.width + x;
+        self.flat[lo..hi]
+            .binary_search(&target)
+            .ok()
+            .map(|k| lo + k)
+    }
+
+    /// The neighbours of pixel `i` named by `bits` (see [`neighbour_bits`]), with the bit
+    /// number of each, in raster order.
+    #[inline]
+    fn directed_neighbours(&self, i: usize, bits: u8) -> impl Iterator<Item = (usize, usize)> + '_ {
+        let [x, y] = self.coords(i);
+        (0..8)
+            .filter(move |d| bits & (1 << d) != 0)
+            .filter_map(move |d| {
+                let (dx, dy) = OFFSETS[d];
+                let (nx, ny) = ((x as isize + dx) as usize, (y as isize + dy) as usize);
+                let q = if dy == 0 {
+                    // Same row: the neighbour is next in raster order.
+                    if dx < 0 {
+                        i - 1
+                    } else {
+                        i + 1
+                    }
+                } else {
+                    self.index_of(nx, ny)?
+                };
+                Some((d, q))
+            })
+    }
+
+    #[inline]
+    fn neighbours_of(&self, i: usize, bits: u8) -> impl Iterator<Item = usize> + '_ {
+        self.directed_neighbours(i, bits).map(|(_, q)| q)
+    }
+}
+
+/// The skeleton neighbours of `(x, y)` as bits in [`OFFSETS`] order (see
+/// [`skeleton_neighbours`]).
+#[inline]
+fn neighbour_bits(skeleton: &Mask, x: usize, y: usize) -> u8 {
+    let (xi, yi) = (x as isize, y as isize);
+    let mut bits = 0u8;
+    for (d, &(dx, dy)) in OFFSETS.iter().enumerate() {
+        if skeleton.get_padded(xi + dx, yi + dy)
+            && (dx == 0
+                || dy == 0
+                || !(skeleton.get_padded(xi + dx, yi) || skeleton.get_padded(xi, yi + dy)))
+        {
+            bits |= 1 << d;
+        }
+    }
+    bits
+}
+
+/// Branch tracing state of [`SkeletonGraph::build`], per skeleton pixel.
+struct Walker<'a> {
+    pixels: &'a SkeletonPixels,
+    neighbours: &'a [u8],
+    node_of: Vec<usize>,
+    /// Bit `d` of pixel `p`: a branch has left (or reached) `p` through its neighbour `d`.
+    walked: Vec<u8>,
+    on_branch: Vec<bool>,
+}
+
+impl Walker<'_> {
+    /// Walks from node pixel `from` through its neighbour `first` along two-neighbour pixels
+    /// until a node pixel is reached (or `from` again, on a ring); skeleton pixel indices.
+    fn trace(&self, from: usize, first: usize) -> Vec<usize> {
+        let mut path = vec![from, first];
+        let (mut previous, mut current) = (from, first);
+        while self.node_of[current] == NO_NODE {
+            let next = self
+                .pixels
+                .neighbours_of(current, self.neighbours[current])
+                .find(|&q| q != previous);
+            match next {
+                Some(q) => {
+                    path.push(q);
+                    previous = current;
+                    current = q;
+                }
+                // Unreachable for a two-neighbour pixel; stop rather than loop.
+                None => break,
+            }
+        }
+        path
+    }
+
+    /// The bit of `to` among the neighbours of `from`.
+    fn direction(&self, from: usize, to: usize) -> u8 {
+        self.pixels
+            .directed_neighbours(from, self.neighbours[from])
+            .find(|&(_, q)| q == to)
+            .map_or(0, |(d, _)| 1 << d)
+    }
+
+    fn add_branch(&mut self, graph: &mut SkeletonGraph, start: usize, path: Vec<usize>) {
+        let n = path.len();
+        self.walked[path[0]] |= self.direction(path[0], path[1]);
+        self.walked[path[n - 1]] |= self.direction(path[n - 1], path[n - 2]);
+        for &p in &path {
+            self.on_branch[p] = true;
+        }
+        let end = self.node_of[path[n - 1]];
+        let id = graph.branches.len();
+        graph.nodes[start].branches.push(id);
+        graph.nodes[end].branches.push(id);
+        let path: Vec<[usize; 2]> = path.iter().map(|&p| self.pixels.coords(p)).collect();
+        let length = path.windows(2).map(|w| step_length(w[0], w[1])).sum();
+        graph.branches.push(Branch {
+            start,
+            end,
+            path,
+            length,
+        });
+    }
 }
 
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
     use std::f64::consts::SQRT_2;
+
+    /// The straightforward per-pixel construction the fast one replaced: the oracle that
+    /// [`SkeletonGraph::build`] must match exactly.
+    mod reference {
+        use super::super::*;
+        use std::collections::HashSet;
+
+        fn reference_build(skeleton: &Mask) -> SkeletonGraph {
+            let (width, height) = (skeleton.width, skeleton.height);
+            let index = |p: [usize; 2]| p[1] * width + p[0];
+            let mut neighbours: Vec<Vec<[usize; 2]>> = vec![Vec::new(); width * height];
+            for y in 0..height {
+                for x in 0..width {
+                    if skeleton.get(x, y) {
+                        neighbours[y * width + x] = skeleton_neighbours(skeleton, x, y);
+                    }
+                }
+            }
+
+            let mut node_of = vec![NO_NODE; width * height];
+            let mut nodes: Vec<Node> = Vec::new();
+            for y in 0..height {
+                for x in 0..width {
+                    let i = y * width + x;
+                    if !skeleton.get(x, y) || node_of[i] != NO_NODE {
+                        continue;
+                    }
+                    let degree = neighbours[i].len();
+                    let id = nodes.len();
+                    let kind = match degree {
+                        0 => NodeKind::Isolated,
+                        1 => NodeKind::End,
+                        2 => continue,
+                        _ => NodeKind::Junction,
+                    };
+                    let mut pixels = vec![[x, y]];
+                    node_of[i] = id;
+                    if kind == NodeKind::Junction {
+                        // Flood the cluster of adjacent junction pixels.
+                        let mut k = 0;
+                        while k < pixels.len() {
+                            let p = pixels[k];
+                            for &q in &neighbours[index(p)] {
+                                let qi = index(q);
+                                if node_of[qi] == NO_NODE && neighbours[qi].len() >= 3 {
+                                    node_of[qi] = id;
+                                    pixels.push(q);
+                                }
+                            }
+                            k += 1;
+                        }
+                        pixels.sort_by_key(|p| (p[1], p[0]));
+                    }
+                    nodes.push(Node {
+                        kind,
+                        pixels,
+                        branches: Vec::new(),
+                    });
+                }
+            }
+
+            let mut graph = SkeletonGraph {
+                width,
+                height,
+                nodes,
+                branches: Vec::new(),
+            };
+            let mut walked: HashSet<(usize, usize)> = HashSet::new();
+            let mut on_branch = vec![false; width * height];
+            for id in 0..graph.nodes.len() {
+                for p in graph.nodes[id].pixels.clone() {
+                    for &q in &neighbours[index(p)] {
+                        if node_of[index(q)] == id || walked.contains(&(index(p), index(q))) {
+                            continue;
+                        }
+                        let path = reference_trace(p, q, &neighbours, &node_of, width);
+                        reference_add_branch(
+                            &mut graph,
+                            id,
+                            path,
+                            &node_of,
+                            &mut walked,
+                            &mut on_branch,
+                            width,
+                        );
+                    }
+                }
+            }
+
+            // What is left is closed rings of two-neighbour pixels.
+            for y in 0..height {
+                for x in 0..width {
+                    let i = y * width + x;
+                    if !skeleton.get(x, y) || node_of[i] != NO_NODE || on_branch[i] {
+                        continue;
+                    }
+                    let id = graph.nodes.len();
+                    node_of[i] = id;
+                    graph.nodes.push(Node {
+                        kind: NodeKind::LoopAnchor,
+                        pixels: vec![[x, y]],
+                        branches: Vec::new(),
+                    });
+                    let first = neighbours[i][0];
+                    let path = reference_trace([x, y], first, &neighbours, &node_of, width);
+                    reference_add_branch(
+                        &mut graph,
+                        id,
+                        path,
+                        &node_of,
+                        &mut walked,
+                        &mut on_branch,
+                        width,
+                    );
+                }
+            }
+            graph
+        }
+
+        fn reference_add_branch(
+            graph: &mut SkeletonGraph,
+            start: usize,
+            path: Vec<[usize; 2]>,
+            node_of: &[usize],
+            walked: &mut HashSet<(usize, usize)>,
+            on_branch: &mut [bool],
+            width: usize,
+        ) {
+            let index = |p: [usize; 2]| p[1] * width + p[0];
+            let n = path.len();
+            walked.insert((index(path[0]), index(path[1])));
+            walked.insert((index(path[n - 1]), index(path[n - 2])));
+            for &p in &path {
+                on_branch[index(p)] = true;
+            }
+            let end = node_of[index(path[n - 1])];
+            let id = graph.branches.len();
+            graph.nodes[start].branches.push(id);
+            graph.nodes[end].branches.push(id);
+            let length = path.windows(2).map(|w| step_length(w[0], w[1])).sum();
+            graph.branches.push(Branch {
+                start,
+                end,
+                path,
+                length,
+            });
+        }
+
+        /// Walks from node pixel `from` through its neighbour `first` along two-neighbour pixels until a
+        /// node pixel is reached (or `from` again, on a ring).
+        fn reference_trace(
+            from: [usize; 2],
+            first: [usize; 2],
+            neighbours: &[Vec<[usize; 2]>],
+            node_of: &[usize],
+            width: usize,
+        ) -> Vec<[usize; 2]> {
+            let index = |p: [usize; 2]| p[1] * width + p[0];
+            let mut path = vec![from, first];
+            let (mut previous, mut current) = (from, first);
+            while node_of[index(current)] == NO_NODE {
+                let next = neighbours[index(current)]
+                    .iter()
+                    .copied()
+                    .find(|&q| q != previous);
+                match next {
+                    Some(q) => {
+                        path.push(q);
+                        previous = current;
+                        current = q;
+                    }
+                    // Unreachable for a two-neighbour pixel; stop rather than loop.
+                    None => break,
+                }
+            }
+            path
+        }
+
+        pub(super) fn build(skeleton: &Mask) -> SkeletonGraph {
+            reference_build(skeleton)
+        }
+    }
 
     fn kinds(g: &SkeletonGraph) -> (usize, usize, usize) {
         let count = |k| g.nodes.iter().filter(|n| n.kind == k).count();
@@ -367,6 +672,37 @@ pub(crate) mod tests {
             count(NodeKind::Junction),
             count(NodeKind::LoopAnchor),
         )
+    }
+
+    /// Random masks of every density, and thinned random blobs (real skeletons with junction
+    /// clusters, rings and spurs): the fast build gives exactly the reference graph.
+    #[test]
+    fn build_matches_the_per_pixel_reference() {
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for case in 0..300 {
+            let (w, h) = (1 + (next() % 40) as usize, 1 + (next() % 30) as usize);
+            let density = next() % 100;
+            let mut mask = Mask::new(w, h);
+            for v in mask.data.iter_mut() {
+                *v = next() % 100 < density;
+            }
+            let skeleton = if case % 2 == 0 {
+                mask
+            } else {
+                crate::detector::thinning::thin(&mask)
+            };
+            assert_eq!(
+                SkeletonGraph::build(&skeleton),
+                reference::build(&skeleton),
+                "case {case}"
+            );
+        }
     }
 
     #[test]
