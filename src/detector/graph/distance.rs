@@ -67,23 +67,39 @@ pub fn euclidean_distance(mask: &Mask) -> DistanceMap {
 /// Squared distances (exact integers stored as `f64`, infinity where no background exists).
 pub fn squared_euclidean_distance(mask: &Mask) -> Vec<f64> {
     let (width, height) = (mask.width, mask.height);
-    let mut grid: Vec<f64> = mask
-        .data
-        .iter()
-        .map(|&fg| if fg { f64::INFINITY } else { 0.0 })
-        .collect();
-    let mut envelope = LowerEnvelope::with_capacity(width.max(height));
-    let mut line = vec![0.0; height];
-    let mut out = vec![0.0; width.max(height)];
-    for x in 0..width {
-        for (y, v) in line.iter_mut().enumerate() {
-            *v = grid[y * width + x];
+    // Along the columns the input is 0 or infinite, where the lower envelope reduces to the
+    // squared distance to the nearest background pixel in the column: two sweeps over whole
+    // rows (in memory order) find it, with the same exact integers in `f64`.
+    let mut grid: Vec<f64> = vec![0.0; width * height];
+    let mut previous_row: Option<usize> = None;
+    for y in 0..height {
+        let row = y * width;
+        for x in 0..width {
+            grid[row + x] = if !mask.data[row + x] {
+                0.0
+            } else {
+                previous_row.map_or(f64::INFINITY, |p| grid[p + x] + 1.0)
+            };
         }
-        envelope.transform(&line, &mut out[..height]);
-        for y in 0..height {
-            grid[y * width + x] = out[y];
+        previous_row = Some(row);
+    }
+    let mut below = vec![f64::INFINITY; width];
+    for y in (0..height).rev() {
+        let row = &mut grid[y * width..(y + 1) * width];
+        for ((g, b), &fg) in row
+            .iter_mut()
+            .zip(below.iter_mut())
+            .zip(&mask.data[y * width..(y + 1) * width])
+        {
+            *b = if fg { *b + 1.0 } else { 0.0 };
+            *g = g.min(*b);
         }
     }
+    for g in grid.iter_mut() {
+        *g *= *g;
+    }
+    let mut envelope = LowerEnvelope::with_capacity(width.max(height));
+    let mut out = vec![0.0; width.max(height)];
     for y in 0..height {
         let row = &mut grid[y * width..(y + 1) * width];
         envelope.transform(row, &mut out[..width]);
