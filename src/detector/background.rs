@@ -129,9 +129,7 @@ pub fn flat_field(image: &GrayImage, background: &GrayImage) -> Result<GrayImage
         ) => Ok(GrayImage::U8 {
             width: *width,
             height: *height,
-            pixels: divide(pixels, bg, u32::from(u8::MAX))
-                .map(|v| v as u8)
-                .collect(),
+            pixels: divide_u8(pixels, bg),
         }),
         (
             GrayImage::U16 {
@@ -182,6 +180,38 @@ fn describe(image: &GrayImage) -> String {
         GrayImage::U16 { .. } => 16,
     };
     format!("{}x{} {depth}-bit", image.width(), image.height())
+}
+
+/// [`divide`] for 8-bit images by table: the quotient depends on nothing but the pixel, its
+/// background sample and the mean, so the 65536 possible results are computed once with the
+/// same floating-point formula and each pixel is a lookup.
+fn divide_u8(pixels: &[u8], background: &[u8]) -> Vec<u8> {
+    let mean = mean_u8(background);
+    let mut table = vec![0u8; 256 * 256];
+    for (b, row) in table.chunks_exact_mut(256).enumerate() {
+        let b = (b as f64).max(1.0);
+        for (v, out) in row.iter_mut().enumerate() {
+            *out = ((v as f64 * mean / b + 0.5) as u32).min(u32::from(u8::MAX)) as u8;
+        }
+    }
+    pixels
+        .iter()
+        .zip(background)
+        .map(|(&v, &b)| table[usize::from(b) << 8 | usize::from(v)])
+        .collect()
+}
+
+/// The mean [`divide`] computes, summed in integers: every partial sum of 8-bit samples is an
+/// integer far below 2^53, so the `f64` sum there is exact and equals this one.
+fn mean_u8(background: &[u8]) -> f64 {
+    if background.is_empty() {
+        return 0.0;
+    }
+    let sum: u64 = background
+        .chunks(1 << 16)
+        .map(|chunk| chunk.iter().map(|&b| u32::from(b)).sum::<u32>() as u64)
+        .sum();
+    sum as f64 / background.len() as f64
 }
 
 fn divide<'a, T: Copy + Into<f64>>(
@@ -245,9 +275,82 @@ impl Quantiser16 {
 }
 
 /// A kernel histogram count: `u16` while a window's samples fit, else `u32`.
-trait Count: Copy + Default + Add<Output = Self> + Sub<Output = Self> + Into<u64> {}
-impl Count for u16 {}
+trait Count: Copy + Default + Add<Output = Self> + Sub<Output = Self> + Into<u64> {
+    /// [`find_bin`], or a faster search giving the same answer.
+    #[inline(always)]
+    fn rank_bin<const N: usize>(
+        counts: &[Self; N],
+        rank: u64,
+        total: u64,
+        from_top: bool,
+    ) -> (usize, u64) {
+        find_bin(counts, rank, total, from_top)
+    }
+}
+impl Count for u16 {
+    #[inline(always)]
+    fn rank_bin<const N: usize>(
+        counts: &[u16; N],
+        rank: u64,
+        total: u64,
+        from_top: bool,
+    ) -> (usize, u64) {
+        #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+        if let Ok(sixteen) = <&[u16; 16]>::try_from(&counts[..]) {
+            return rank_bin_16(sixteen, rank);
+        }
+        find_bin(counts, rank, total, from_top)
+    }
+}
 impl Count for u32 {}
+
+/// [`find_bin`] for 16 bins of 16-bit counts, with SSE2 (part of every x86-64 CPU) and no
+/// data-dependent branch: the running sums of all 16 bins at once, compared with `rank`; the
+/// bin is the number of running sums not above it. The scalar walk stops at a bin that moves
+/// from pixel to pixel, a branch the processor keeps guessing wrong.
+///
+/// `rank` is below the total of `counts`, which fits in 16 bits (kernel counts are `u16`).
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+#[inline(always)]
+fn rank_bin_16(counts: &[u16; 16], rank: u64) -> (usize, u64) {
+    use std::arch::x86_64::{
+        __m128i, _mm_add_epi16, _mm_cmpeq_epi16, _mm_loadu_si128, _mm_movemask_epi8,
+        _mm_set1_epi16, _mm_setzero_si128, _mm_shufflehi_epi16, _mm_slli_si128, _mm_storeu_si128,
+        _mm_subs_epu16, _mm_unpackhi_epi64,
+    };
+    let mut sums = [0u16; 16];
+    // SAFETY: SSE2 is enabled for this build (the cfg above; every x86-64 CPU has it). The
+    // loads read and the stores write exactly the 32 bytes of a `[u16; 16]`, in the unaligned
+    // forms.
+    let mask = unsafe {
+        let running_sums = |x: __m128i| {
+            let x = _mm_add_epi16(x, _mm_slli_si128::<2>(x));
+            let x = _mm_add_epi16(x, _mm_slli_si128::<4>(x));
+            _mm_add_epi16(x, _mm_slli_si128::<8>(x))
+        };
+        let low = running_sums(_mm_loadu_si128(counts.as_ptr().cast::<__m128i>()));
+        let high = running_sums(_mm_loadu_si128(counts.as_ptr().add(8).cast::<__m128i>()));
+        // Every lane of the upper half also takes the sum of the lower eight bins.
+        let low_total = _mm_shufflehi_epi16::<0xFF>(low);
+        let high = _mm_add_epi16(high, _mm_unpackhi_epi64(low_total, low_total));
+        _mm_storeu_si128(sums.as_mut_ptr().cast::<__m128i>(), low);
+        _mm_storeu_si128(sums.as_mut_ptr().add(8).cast::<__m128i>(), high);
+        let rank16 = _mm_set1_epi16(rank as u16 as i16);
+        let zero = _mm_setzero_si128();
+        // A running sum is at most `rank` exactly where the saturating `sum - rank` is zero.
+        let not_above = |x: __m128i| _mm_cmpeq_epi16(_mm_subs_epu16(x, rank16), zero);
+        (_mm_movemask_epi8(not_above(low)) as u32)
+            | ((_mm_movemask_epi8(not_above(high)) as u32) << 16)
+    };
+    // The sums only grow, so the lanes not above `rank` come first; two mask bits per lane.
+    let bin = ((!mask).trailing_zeros() / 2) as usize;
+    let below = if bin == 0 {
+        0
+    } else {
+        u64::from(sums[bin - 1])
+    };
+    (bin, below)
+}
 
 /// A column histogram count (at most `window`): `u8` or `u16`. Narrow
 /// counts halve the column histograms, which every pixel updates.
@@ -426,7 +529,7 @@ impl<const COARSE: usize, const FINE: usize, K: Count> Kernel<COARSE, FINE, K> {
     {
         let total = ((geometry.before + geometry.after + 1) as u64).pow(2);
         let last_coarse = self.last_bin / FINE;
-        let (coarse, below) = find_bin(&self.coarse, rank, total, last_coarse >= COARSE / 2);
+        let (coarse, below) = K::rank_bin(&self.coarse, rank, total, last_coarse >= COARSE / 2);
         let columns = &col_fine[coarse * geometry.width..][..geometry.width];
         let segment = &mut self.fine[coarse];
         let valid_at = &mut self.fine_valid_at[coarse];
@@ -457,7 +560,7 @@ impl<const COARSE: usize, const FINE: usize, K: Count> Kernel<COARSE, FINE, K> {
             std::cmp::Ordering::Greater => true,
             std::cmp::Ordering::Equal => self.last_bin % FINE >= FINE / 2,
         };
-        let (fine, _) = find_bin(segment, rank - below, self.coarse[coarse].into(), from_top);
+        let (fine, _) = K::rank_bin(segment, rank - below, self.coarse[coarse].into(), from_top);
         self.last_bin = coarse * FINE + fine;
         self.last_bin as u16
     }
@@ -555,6 +658,59 @@ mod tests {
             }
         }
         out
+    }
+
+    #[test]
+    fn vector_rank_search_equals_the_scalar_walk() {
+        let mut state = 0x0DDB_1A5E_5BAD_5EEDu64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for case in 0..2000 {
+            let mut counts = [0u16; 16];
+            // Sparse and dense histograms, up to the 65025 samples of a 255 x 255 window.
+            let cap = [2u64, 30, 4000][case % 3];
+            for c in counts.iter_mut() {
+                if next() % 3 != 0 {
+                    *c = (next() % cap) as u16;
+                }
+            }
+            let total: u64 = counts.iter().map(|&c| u64::from(c)).sum();
+            if total == 0 {
+                continue;
+            }
+            for rank in [0, total / 2, total - 1, next() % total] {
+                let scalar = find_bin(&counts, rank, total, false);
+                assert_eq!(scalar, find_bin(&counts, rank, total, true));
+                assert_eq!(
+                    u16::rank_bin(&counts, rank, total, false),
+                    scalar,
+                    "{counts:?} {rank}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn table_division_equals_the_floating_point_formula() {
+        let mut state = 0x1234_5678_9ABC_DEF1u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for _ in 0..20 {
+            let n = 1 + (next() % 5000) as usize;
+            let pixels: Vec<u8> = (0..n).map(|_| next() as u8).collect();
+            let spread = 1 + (next() % 256) as u32;
+            let background: Vec<u8> = (0..n).map(|_| (next() as u32 % spread) as u8).collect();
+            let by_formula: Vec<u8> = divide(&pixels, &background, 255).map(|v| v as u8).collect();
+            assert_eq!(divide_u8(&pixels, &background), by_formula);
+        }
     }
 
     /// A small deterministic generator so the tests need no extra crate.
