@@ -14,8 +14,25 @@ pub fn histogram(image: &GrayImage) -> [u64; BINS] {
     let mut counts = [0u64; BINS];
     match image {
         GrayImage::U8 { pixels, .. } => {
-            for &p in pixels {
-                counts[usize::from(p)] += 1;
+            // Four interleaved tables, so runs of equal samples do not wait on one counter.
+            let mut partial = [[0u32; BINS]; 4];
+            for chunk in pixels.chunks(1 << 24) {
+                let mut quads = chunk.chunks_exact(4);
+                for q in &mut quads {
+                    partial[0][usize::from(q[0])] += 1;
+                    partial[1][usize::from(q[1])] += 1;
+                    partial[2][usize::from(q[2])] += 1;
+                    partial[3][usize::from(q[3])] += 1;
+                }
+                for &p in quads.remainder() {
+                    partial[0][usize::from(p)] += 1;
+                }
+                for table in partial.iter_mut() {
+                    for (c, t) in counts.iter_mut().zip(table.iter_mut()) {
+                        *c += u64::from(*t);
+                        *t = 0;
+                    }
+                }
             }
         }
         GrayImage::U16 { pixels, .. } => {
@@ -141,12 +158,13 @@ fn split_at_level(image: &GrayImage, level: f64, light: bool) -> Mask {
     }
 }
 
-/// Number of samples `im2bw` sets at `level`.
-fn count_above(image: &GrayImage, level: f64) -> usize {
+/// Number of samples `im2bw` sets at `level`; `counts` is the image's [`histogram`].
+fn count_above(image: &GrayImage, counts: &[u64; BINS], level: f64) -> usize {
     match image {
-        GrayImage::U8 { pixels, .. } => {
-            let first = first_above(f64::from(u8::MAX) * level, u32::from(u8::MAX));
-            pixels.iter().filter(|&&p| u32::from(p) >= first).count()
+        GrayImage::U8 { .. } => {
+            // 8-bit samples are their own bins: count them there, without a pass over the image.
+            let first = first_above(f64::from(u8::MAX) * level, u32::from(u8::MAX)) as usize;
+            counts[first.min(BINS)..].iter().sum::<u64>() as usize
         }
         GrayImage::U16 { pixels, .. } => {
             let first = first_above(f64::from(u16::MAX) * level, u32::from(u16::MAX));
@@ -182,10 +200,11 @@ pub struct Thresholded {
 /// assert_eq!(t.fibers.data, vec![false, true, false]);
 /// ```
 pub fn threshold(image: &GrayImage, polarity: Polarity) -> Thresholded {
-    let level = otsu_level(image);
+    let counts = histogram(image);
+    let level = otsu_level_from_histogram(&counts);
     let polarity = match polarity {
         Polarity::Auto => {
-            let light_pixels = count_above(image, level);
+            let light_pixels = count_above(image, &counts, level);
             let dark_pixels = image.width() * image.height() - light_pixels;
             if light_pixels < dark_pixels {
                 Polarity::Light
