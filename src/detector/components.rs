@@ -186,6 +186,12 @@ impl Components {
     /// assert_eq!(kept.info[0].pixel_count, 10);
     /// ```
     pub fn filter(&self, min_object_pixels: usize, min_major_axis_ratio: f64) -> Components {
+        self.clone()
+            .into_filtered(min_object_pixels, min_major_axis_ratio)
+    }
+
+    /// [`Components::filter`], relabelling this label image in place instead of copying it.
+    pub fn into_filtered(mut self, min_object_pixels: usize, min_major_axis_ratio: f64) -> Self {
         let big_enough = |c: &ComponentInfo| c.pixel_count >= min_object_pixels;
         let longest = self
             .info
@@ -202,12 +208,13 @@ impl Components {
                 new_label[old + 1] = info.len() as u32;
             }
         }
-        Components {
-            width: self.width,
-            height: self.height,
-            labels: self.labels.iter().map(|&l| new_label[l as usize]).collect(),
-            info,
+        if info.len() < self.info.len() {
+            for l in self.labels.iter_mut().filter(|l| **l != 0) {
+                *l = new_label[*l as usize];
+            }
         }
+        self.info = info;
+        self
     }
 
     /// The foreground of all components.

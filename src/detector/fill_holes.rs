@@ -28,21 +28,25 @@ use super::Mask;
 /// assert_eq!(fill_holes(&diagonal_gap).count(), 9 + 3);
 /// ```
 pub fn fill_holes(mask: &Mask) -> Mask {
+    fill_holes_in(mask.clone())
+}
+
+/// [`fill_holes`], filling `mask` itself instead of a copy.
+pub fn fill_holes_in(mut mask: Mask) -> Mask {
     let (width, height) = (mask.width, mask.height);
-    let (runs, roots) = connected_runs(mask, false, Connectivity::Four);
+    let (runs, roots) = connected_runs(&mask, false, Connectivity::Four);
     let mut reaches_border = vec![false; runs.len()];
     for (run, &root) in runs.iter().zip(&roots) {
         if run.y == 0 || run.y + 1 == height || run.start == 0 || run.end == width {
             reaches_border[root] = true;
         }
     }
-    let mut filled = mask.clone();
     for (run, &root) in runs.iter().zip(&roots) {
         if !reaches_border[root] {
-            filled.data[run.y * width + run.start..run.y * width + run.end].fill(true);
+            mask.data[run.y * width + run.start..run.y * width + run.end].fill(true);
         }
     }
-    filled
+    mask
 }
 
 #[cfg(test)]

@@ -37,23 +37,10 @@ pub(crate) fn connected_runs(
         row_first.push(runs.len());
         let row = &mask.data[y * mask.width..(y + 1) * mask.width];
         let mut x = 0;
-        while x < row.len() {
-            match row[x..].iter().position(|&v| v == value) {
-                None => break,
-                Some(offset) => {
-                    let start = x + offset;
-                    let len = row[start..]
-                        .iter()
-                        .position(|&v| v != value)
-                        .unwrap_or(row.len() - start);
-                    runs.push(Run {
-                        y,
-                        start,
-                        end: start + len,
-                    });
-                    x = start + len;
-                }
-            }
+        while let Some(start) = first_equal(row, x, value) {
+            let end = first_equal(row, start, !value).unwrap_or(row.len());
+            runs.push(Run { y, start, end });
+            x = end;
         }
     }
     row_first.push(runs.len());
@@ -82,6 +69,24 @@ pub(crate) fn connected_runs(
     (runs, roots)
 }
 
+/// The first index `>= from` where `row` holds `value`. Runs are long, so eight pixels are
+/// tested at once as one word (a `bool` is the byte 0 or 1).
+#[inline]
+fn first_equal(row: &[bool], from: usize, value: bool) -> Option<usize> {
+    const LOW_BITS: u64 = 0x0101_0101_0101_0101;
+    let mut x = from;
+    while x + 8 <= row.len() {
+        let word = u64::from_le_bytes(std::array::from_fn(|k| u8::from(row[x + k])));
+        // The low bit of each byte is set where the pixel holds `value`.
+        let matches = if value { word } else { !word } & LOW_BITS;
+        if matches != 0 {
+            return Some(x + matches.trailing_zeros() as usize / 8);
+        }
+        x += 8;
+    }
+    row[x..].iter().position(|&v| v == value).map(|k| x + k)
+}
+
 fn find(parent: &mut [usize], mut i: usize) -> usize {
     while parent[i] != i {
         parent[i] = parent[parent[i]];
@@ -103,6 +108,31 @@ fn union(parent: &mut [usize], a: usize, b: usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn word_search_finds_what_a_pixel_walk_finds() {
+        let mut state = 0x5DEE_CE66_D1CE_4E5Bu64;
+        for _ in 0..500 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let len = (state % 40) as usize;
+            let row: Vec<bool> = (0..len).map(|k| (state >> (k % 64)) & 3 == 0).collect();
+            for from in 0..=len {
+                for value in [false, true] {
+                    let walk = row[from..]
+                        .iter()
+                        .position(|&v| v == value)
+                        .map(|k| from + k);
+                    assert_eq!(
+                        first_equal(&row, from, value),
+                        walk,
+                        "{row:?} {from} {value}"
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn diagonal_contact_joins_only_with_eight_connectivity() {

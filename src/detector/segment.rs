@@ -4,7 +4,7 @@
 
 use super::background::correct_background;
 use super::components::{ComponentInfo, Components};
-use super::fill_holes::fill_holes;
+use super::fill_holes::fill_holes_in;
 use super::threshold::threshold;
 use super::{DetectorConfig, GrayImage, Mask, Polarity};
 
@@ -76,9 +76,9 @@ pub fn segment(image: &GrayImage, config: &DetectorConfig) -> Segmentation {
     let input = background_corrected(image, config);
     let input = input.as_ref();
     let thresholded = threshold(input, config.polarity);
-    let filled = fill_holes(&thresholded.fibers);
-    let components =
-        Components::label(&filled).filter(config.min_object_pixels, config.min_major_axis_ratio);
+    let filled = fill_holes_in(thresholded.fibers);
+    let components = Components::label(&filled)
+        .into_filtered(config.min_object_pixels, config.min_major_axis_ratio);
     Segmentation {
         mask: components.mask(),
         components,
