@@ -2,14 +2,30 @@
 //! pipeline, the wet pipeline with a 51x51 background median, and the graph
 //! method, so their costs can be compared (paper: 0.5 s per frame in Matlab).
 //! Each stage alone is in the `segmentation` and `skeleton` benches.
+//!
+//! Every benchmark runs twice: by the wall clock (criterion's default) and by the CPU time of
+//! the benchmark thread, the cost on one core even when other processes share the machine.
 
 use std::hint::black_box;
 
+use criterion::measurement::Measurement;
 use criterion::{criterion_group, criterion_main, Criterion};
 use fiber_ends::detector::{detect, DetectorConfig, Method};
 use fiber_ends::synth::{generate, Scenario, SynthParams};
 
-fn pipeline(c: &mut Criterion) {
+#[path = "support/thread_cpu.rs"]
+mod thread_cpu;
+use thread_cpu::ThreadCpuTime;
+
+fn wall_clock(c: &mut Criterion) {
+    pipeline(c, "pipeline_1600x1200");
+}
+
+fn thread_cpu(c: &mut Criterion<ThreadCpuTime>) {
+    pipeline(c, "pipeline_1600x1200_cpu");
+}
+
+fn pipeline<M: Measurement>(c: &mut Criterion<M>, group_name: &str) {
     let params = SynthParams::default();
     let dry =
         generate(Scenario::DryStraight, 7, 0, &params).expect("default synth parameters are valid");
@@ -28,7 +44,7 @@ fn pipeline(c: &mut Criterion) {
         ..DetectorConfig::default()
     };
 
-    let mut group = c.benchmark_group("pipeline_1600x1200");
+    let mut group = c.benchmark_group(group_name);
     group.sample_size(10);
     group.bench_function("paper_dry", |b| {
         b.iter(|| detect(black_box(&dry.image), &paper))
@@ -45,5 +61,10 @@ fn pipeline(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, pipeline);
-criterion_main!(benches);
+criterion_group!(wall, wall_clock);
+criterion_group! {
+    name = cpu;
+    config = Criterion::default().with_measurement(ThreadCpuTime);
+    targets = thread_cpu
+}
+criterion_main!(wall, cpu);

@@ -7,14 +7,18 @@
 
 use std::hint::black_box;
 
-use criterion::measurement::{Measurement, ValueFormatter};
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use criterion::measurement::Measurement;
+use criterion::{criterion_group, criterion_main, Criterion};
 use fiber_ends::detector::background::{correct_background, flat_field, median_filter};
 use fiber_ends::detector::components::Components;
 use fiber_ends::detector::fill_holes::fill_holes;
 use fiber_ends::detector::segment::segment;
 use fiber_ends::detector::threshold::{otsu_level, threshold};
 use fiber_ends::detector::{DetectorConfig, GrayImage, Polarity};
+
+#[path = "support/thread_cpu.rs"]
+mod thread_cpu;
+use thread_cpu::ThreadCpuTime;
 
 const WIDTH: usize = 1600;
 const HEIGHT: usize = 1200;
@@ -89,64 +93,6 @@ fn synthetic_frame() -> GrayImage {
     match GrayImage::from_u8(WIDTH, HEIGHT, pixels) {
         Ok(image) => image,
         Err(e) => panic!("synthetic frame: {e}"),
-    }
-}
-
-/// CPU time consumed by the calling thread (`CLOCK_THREAD_CPUTIME_ID`), in nanoseconds.
-struct ThreadCpuTime;
-
-fn thread_cpu_nanos() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec for the duration of the call.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
-impl Measurement for ThreadCpuTime {
-    type Intermediate = u64;
-    type Value = u64;
-    fn start(&self) -> u64 {
-        thread_cpu_nanos()
-    }
-    fn end(&self, start: u64) -> u64 {
-        thread_cpu_nanos() - start
-    }
-    fn add(&self, a: &u64, b: &u64) -> u64 {
-        a + b
-    }
-    fn zero(&self) -> u64 {
-        0
-    }
-    fn to_f64(&self, value: &u64) -> f64 {
-        *value as f64
-    }
-    fn formatter(&self) -> &dyn ValueFormatter {
-        &NanosAsMillis
-    }
-}
-
-/// Shows CPU nanoseconds as milliseconds of CPU time.
-struct NanosAsMillis;
-
-impl ValueFormatter for NanosAsMillis {
-    fn scale_values(&self, _typical: f64, values: &mut [f64]) -> &'static str {
-        values.iter_mut().for_each(|v| *v /= 1e6);
-        "ms cpu"
-    }
-    fn scale_throughputs(
-        &self,
-        _typical: f64,
-        _t: &Throughput,
-        values: &mut [f64],
-    ) -> &'static str {
-        self.scale_values(0.0, values)
-    }
-    fn scale_for_machines(&self, _values: &mut [f64]) -> &'static str {
-        "ns"
     }
 }
 
