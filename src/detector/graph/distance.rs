@@ -102,10 +102,62 @@ pub fn squared_euclidean_distance(mask: &Mask) -> Vec<f64> {
     let mut out = vec![0.0; width.max(height)];
     for y in 0..height {
         let row = &mut grid[y * width..(y + 1) * width];
-        envelope.transform(row, &mut out[..width]);
+        if !near_background_transform(row, &mut out[..width]) {
+            envelope.transform(row, &mut out[..width]);
+        }
         row.copy_from_slice(&out[..width]);
     }
     grid
+}
+
+/// The row pass where every foreground pixel lies close to a background pixel of its row, as
+/// across a fiber: `out[q] = min_p (q - p)^2 + f[p]` needs only the `p` nearer to `q` than the
+/// nearest zero of `f`, whose parabola already gives `d0^2`. The minimum of the same exact
+/// integers the lower envelope yields (its intersections are correctly rounded quotients, so
+/// it is exact too), without a division per sample. Returns `false`, doing nothing, when a
+/// row has no zero or the search would cost more than the envelope.
+fn near_background_transform(f: &[f64], out: &mut [f64]) -> bool {
+    let n = f.len();
+    // Distance to the nearest zero on the left, then on both sides, in `out` for now.
+    let mut last_zero: Option<usize> = None;
+    for (q, o) in out.iter_mut().enumerate() {
+        if f[q] == 0.0 {
+            last_zero = Some(q);
+        }
+        *o = last_zero.map_or(f64::INFINITY, |z| (q - z) as f64);
+    }
+    if last_zero.is_none() {
+        return false;
+    }
+    let mut next_zero: Option<usize> = None;
+    let mut work = 0.0;
+    for q in (0..n).rev() {
+        if f[q] == 0.0 {
+            next_zero = Some(q);
+        }
+        if let Some(z) = next_zero {
+            out[q] = out[q].min((z - q) as f64);
+        }
+        work += out[q];
+    }
+    if work > 8.0 * n as f64 {
+        return false;
+    }
+    for (q, o) in out.iter_mut().enumerate() {
+        let d0 = *o;
+        if d0 == 0.0 {
+            continue;
+        }
+        let reach = d0 as usize;
+        let mut best = d0 * d0;
+        let first = q.saturating_sub(reach - 1);
+        for (p, &fp) in f.iter().enumerate().take((q + reach).min(n)).skip(first) {
+            let dp = q as f64 - p as f64;
+            best = best.min(dp * dp + fp);
+        }
+        *o = best;
+    }
+    true
 }
 
 /// The lower envelope of the parabolas `(q - p)^2 + f(p)`, reused across rows and columns.
