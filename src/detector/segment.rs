@@ -49,8 +49,8 @@ pub fn background_corrected<'a>(
 /// background correction (if on) → Otsu threshold → fill holes →
 /// 8-connected components → drop small and short components.
 ///
-/// Cost on a 1600x1200 8-bit frame, one core: about 23 ms without the
-/// median, plus about 75 ms for a 51x51 one (`cargo bench --bench segmentation`).
+/// Cost on a 1600x1200 8-bit frame, one core: about 10 ms without the
+/// median, plus about 80 ms for a 51x51 one (`cargo bench --bench segmentation`).
 ///
 /// `image` must hold `width * height` samples, as the `GrayImage`
 /// constructors guarantee; `config` is used as given (see
