@@ -4,7 +4,7 @@
 
 use super::background::correct_background;
 use super::components::{ComponentInfo, Components};
-use super::fill_holes::fill_holes;
+use super::fill_holes::fill_holes_in;
 use super::threshold::threshold;
 use super::{DetectorConfig, GrayImage, Mask, Polarity};
 
@@ -49,8 +49,8 @@ pub fn background_corrected<'a>(
 /// background correction (if on) → Otsu threshold → fill holes →
 /// 8-connected components → drop small and short components.
 ///
-/// Cost on a 1600x1200 8-bit frame, one core: about 23 ms without the
-/// median, plus about 75 ms for a 51x51 one (`cargo bench --bench segmentation`).
+/// Cost on a 1600x1200 8-bit frame, one core: about 10 ms without the
+/// median, plus about 80 ms for a 51x51 one (`cargo bench --bench segmentation`).
 ///
 /// `image` must hold `width * height` samples, as the `GrayImage`
 /// constructors guarantee; `config` is used as given (see
@@ -76,9 +76,9 @@ pub fn segment(image: &GrayImage, config: &DetectorConfig) -> Segmentation {
     let input = background_corrected(image, config);
     let input = input.as_ref();
     let thresholded = threshold(input, config.polarity);
-    let filled = fill_holes(&thresholded.fibers);
-    let components =
-        Components::label(&filled).filter(config.min_object_pixels, config.min_major_axis_ratio);
+    let filled = fill_holes_in(thresholded.fibers);
+    let components = Components::label(&filled)
+        .into_filtered(config.min_object_pixels, config.min_major_axis_ratio);
     Segmentation {
         mask: components.mask(),
         components,

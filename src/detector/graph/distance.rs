@@ -67,29 +67,97 @@ pub fn euclidean_distance(mask: &Mask) -> DistanceMap {
 /// Squared distances (exact integers stored as `f64`, infinity where no background exists).
 pub fn squared_euclidean_distance(mask: &Mask) -> Vec<f64> {
     let (width, height) = (mask.width, mask.height);
-    let mut grid: Vec<f64> = mask
-        .data
-        .iter()
-        .map(|&fg| if fg { f64::INFINITY } else { 0.0 })
-        .collect();
-    let mut envelope = LowerEnvelope::with_capacity(width.max(height));
-    let mut line = vec![0.0; height];
-    let mut out = vec![0.0; width.max(height)];
-    for x in 0..width {
-        for (y, v) in line.iter_mut().enumerate() {
-            *v = grid[y * width + x];
+    // Along the columns the input is 0 or infinite, where the lower envelope reduces to the
+    // squared distance to the nearest background pixel in the column: two sweeps over whole
+    // rows (in memory order) find it, with the same exact integers in `f64`.
+    let mut grid: Vec<f64> = vec![0.0; width * height];
+    let mut previous_row: Option<usize> = None;
+    for y in 0..height {
+        let row = y * width;
+        for x in 0..width {
+            grid[row + x] = if !mask.data[row + x] {
+                0.0
+            } else {
+                previous_row.map_or(f64::INFINITY, |p| grid[p + x] + 1.0)
+            };
         }
-        envelope.transform(&line, &mut out[..height]);
-        for y in 0..height {
-            grid[y * width + x] = out[y];
+        previous_row = Some(row);
+    }
+    let mut below = vec![f64::INFINITY; width];
+    for y in (0..height).rev() {
+        let row = &mut grid[y * width..(y + 1) * width];
+        for ((g, b), &fg) in row
+            .iter_mut()
+            .zip(below.iter_mut())
+            .zip(&mask.data[y * width..(y + 1) * width])
+        {
+            *b = if fg { *b + 1.0 } else { 0.0 };
+            *g = g.min(*b);
         }
     }
+    for g in grid.iter_mut() {
+        *g *= *g;
+    }
+    let mut envelope = LowerEnvelope::with_capacity(width.max(height));
+    let mut out = vec![0.0; width.max(height)];
     for y in 0..height {
         let row = &mut grid[y * width..(y + 1) * width];
-        envelope.transform(row, &mut out[..width]);
+        if !near_background_transform(row, &mut out[..width]) {
+            envelope.transform(row, &mut out[..width]);
+        }
         row.copy_from_slice(&out[..width]);
     }
     grid
+}
+
+/// The row pass where every foreground pixel lies close to a background pixel of its row, as
+/// across a fiber: `out[q] = min_p (q - p)^2 + f[p]` needs only the `p` nearer to `q` than the
+/// nearest zero of `f`, whose parabola already gives `d0^2`. The minimum of the same exact
+/// integers the lower envelope yields (its intersections are correctly rounded quotients, so
+/// it is exact too), without a division per sample. Returns `false`, doing nothing, when a
+/// row has no zero or the search would cost more than the envelope.
+fn near_background_transform(f: &[f64], out: &mut [f64]) -> bool {
+    let n = f.len();
+    // Distance to the nearest zero on the left, then on both sides, in `out` for now.
+    let mut last_zero: Option<usize> = None;
+    for (q, o) in out.iter_mut().enumerate() {
+        if f[q] == 0.0 {
+            last_zero = Some(q);
+        }
+        *o = last_zero.map_or(f64::INFINITY, |z| (q - z) as f64);
+    }
+    if last_zero.is_none() {
+        return false;
+    }
+    let mut next_zero: Option<usize> = None;
+    let mut work = 0.0;
+    for q in (0..n).rev() {
+        if f[q] == 0.0 {
+            next_zero = Some(q);
+        }
+        if let Some(z) = next_zero {
+            out[q] = out[q].min((z - q) as f64);
+        }
+        work += out[q];
+    }
+    if work > 8.0 * n as f64 {
+        return false;
+    }
+    for (q, o) in out.iter_mut().enumerate() {
+        let d0 = *o;
+        if d0 == 0.0 {
+            continue;
+        }
+        let reach = d0 as usize;
+        let mut best = d0 * d0;
+        let first = q.saturating_sub(reach - 1);
+        for (p, &fp) in f.iter().enumerate().take((q + reach).min(n)).skip(first) {
+            let dp = q as f64 - p as f64;
+            best = best.min(dp * dp + fp);
+        }
+        *o = best;
+    }
+    true
 }
 
 /// The lower envelope of the parabolas `(q - p)^2 + f(p)`, reused across rows and columns.
