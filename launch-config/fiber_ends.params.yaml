@@ -54,6 +54,15 @@
         clearance_radius_px: 12.0
         # Shorter fibers are not graspable, px.
         min_graspable_length_px: 60.0
+        # The same three in micrometers; when non-zero they replace the pixel
+        # settings, converted with the node's scale (the active calibration's, else
+        # meters_per_pixel). 0 = use the pixel setting.
+        grasp_offset_um: 0.0
+        clearance_radius_um: 0.0
+        min_graspable_length_um: 0.0
+        # Objects shorter than this (contour length, micrometers at the node's scale)
+        # are fines or debris and are not reported (ISO 16065-2: 0.2 mm); 0 = keep all.
+        min_fiber_length_um: 200.0
         # Hysteresis for faint fibers: pixels this fraction of the way from the
         # background level to Otsu's join the Otsu pixels they touch; 0 = off.
         hysteresis_weak_fraction: 0.0

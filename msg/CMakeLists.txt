@@ -10,6 +10,7 @@ find_package(std_msgs REQUIRED)
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Fiber.msg"
   "msg/FiberEndpoints.msg"
+  "msg/GraspPoint.msg"
   "srv/PixelToStage.srv"
   "srv/SetCalibration.srv"
   "srv/GetCalibration.srv"

@@ -188,6 +188,7 @@ fn set_calibration_moves_the_published_ends_and_refusals_keep_the_old_one() {
         {"do": "get", "name": ""},
         {"do": "table", "topic": "/xy_table/position", "point": moved},
         {"do": "frame", "expect_table": moved},
+        {"do": "param_get", "names": ["calibration_name"]},
     ]);
     let events = node.steps(&spec, &steps);
 
@@ -251,6 +252,10 @@ fn set_calibration_moves_the_published_ends_and_refusals_keep_the_old_one() {
         assert!((p3[1] - (p2[1] + 0.001)).abs() < 1e-12, "{p2:?} -> {p3:?}");
         assert_eq!(p3[2], p2[2]);
     }
+
+    // 10: the calibration_name parameter names the calibration set_calibration activated.
+    let params = event(&events, 10, "param_get");
+    assert_eq!(params["values"]["calibration_name"], "fitted", "{params}");
 }
 
 #[test]

@@ -349,6 +349,116 @@ fn colour_frames_are_converted_to_gray_like_the_detect_command() {
     node.assert_alive();
 }
 
+/// `fiber-ends detect --json` with extra options: the fibers as JSON.
+fn reference_fibers(png: &Path, options: &[&str]) -> Vec<Value> {
+    let cli = Command::new(env!("CARGO_BIN_EXE_fiber-ends"))
+        .args(["detect", "--json"])
+        .args(options)
+        .arg(png)
+        .output()
+        .unwrap();
+    assert!(
+        cli.status.success(),
+        "fiber-ends detect failed: {}",
+        String::from_utf8_lossy(&cli.stderr)
+    );
+    let json: Value = serde_json::from_slice(&cli.stdout).unwrap();
+    json["fibers"].as_array().unwrap().clone()
+}
+
+fn close(a: &Value, b: f64, tolerance: f64) -> bool {
+    a.as_f64().is_some_and(|a| (a - b).abs() <= tolerance)
+}
+
+#[test]
+fn graph_method_results_carry_border_ends_grasp_points_and_measurements() {
+    let scale = 4e-6;
+    let mut node = NodeRun::start(
+        11,
+        &[
+            "-p",
+            "detector.method:=graph",
+            "-p",
+            "meters_per_pixel:=4.0e-6",
+        ],
+    );
+    let png = test_image("border_0000.png", false, node.dir());
+    let spec = raw_frame(&png, "mono8", node.dir());
+    let events = node.peer(&["roundtrip", spec.to_str().unwrap(), "--stamp-sec", "7000"]);
+    let result = event(&events, "result");
+    let published = result["fibers"].as_array().unwrap();
+    let reference = reference_fibers(&png, &["--method", "graph", "--meters-per-pixel", "4e-6"]);
+    assert_eq!(published.len(), reference.len(), "{result}");
+    assert!(!published.is_empty());
+    let mut border_ends = 0;
+    for (f, r) in published.iter().zip(&reference) {
+        assert_eq!(f["border_ends"], r["border_ends"], "{f}\n{r}");
+        border_ends += f["border_ends"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|b| b == &&Value::Bool(true))
+            .count();
+        let m = &r["measurements"];
+        assert!(close(
+            &f["contour_length_px"],
+            m["contour_length_px"].as_f64().unwrap(),
+            1e-9
+        ));
+        assert!(close(
+            &f["contour_length"],
+            m["contour_length_px"].as_f64().unwrap() * scale,
+            1e-15
+        ));
+        assert!(close(
+            &f["contour_length"],
+            r["measurements_um"]["contour_length_um"].as_f64().unwrap() * 1e-6,
+            1e-15
+        ));
+        assert!(close(
+            &f["end_to_end"],
+            m["end_to_end_px"].as_f64().unwrap() * scale,
+            1e-15
+        ));
+        assert!(close(
+            &f["mean_width"],
+            m["mean_width_px"].as_f64().unwrap() * scale,
+            1e-15
+        ));
+        assert!(close(
+            &f["curl_index"],
+            m["curl_index"].as_f64().unwrap(),
+            1e-12
+        ));
+        assert_eq!(f["kink_count"], m["kinks"]);
+        assert_eq!(f["width_profile_px"], m["width_profile_px"]);
+        assert_eq!(
+            f["width_profile"].as_array().unwrap().len(),
+            f["width_profile_px"].as_array().unwrap().len()
+        );
+        let grasps = f["grasp_points"].as_array().unwrap();
+        let reference_grasps = r["grasp_points"].as_array().unwrap();
+        assert_eq!(grasps.len(), 2, "{f}");
+        for (g, rg) in grasps.iter().zip(reference_grasps) {
+            assert_eq!(g["graspable"], rg["graspable"]);
+            for axis in 0..2 {
+                let px = rg["position_px"][axis].as_f64().unwrap();
+                assert!(close(&g["position_px"][axis], px, 1e-9), "{g} vs {rg}");
+                assert!(close(&g["position"][axis], px * scale, 1e-15), "{g}");
+                let d = rg["direction"][axis].as_f64().unwrap();
+                assert!(close(&g["direction_px"][axis], d, 1e-12), "{g}");
+                // A uniform scale leaves directions as they are.
+                assert!(close(&g["direction"][axis], d, 1e-9), "{g}");
+            }
+        }
+    }
+    assert!(
+        border_ends > 0,
+        "border_0000 has fibers cut by the border: {result}"
+    );
+    node.assert_alive();
+}
+
 #[test]
 fn compressed_png_frames_are_processed_when_enabled() {
     let mut node = NodeRun::start(3, &["-p", "subscribe_compressed:=true"]);
@@ -458,6 +568,7 @@ fn parameters_are_listed_got_and_set_and_a_valid_set_changes_the_next_result() {
         "{outcome:?}"
     );
     assert!(outcome[4].0 && outcome[5].0, "{outcome:?}");
+
     // Refused sets kept the old values.
     let after = event(&events, "after")["values"]
         .as_array()

@@ -43,6 +43,22 @@ fn p(x: f64, y: f64, z: f64) -> Point {
     Point::new(x, y, z)
 }
 
+fn v(x: f64, y: f64, z: f64) -> Vector3 {
+    Vector3::new(x, y, z)
+}
+
+fn grasp(x: f64, graspable: bool) -> GraspPoint {
+    GraspPoint {
+        position: p(x * 1e-6, 2.5e-4, 0.0125),
+        position_px: p(x, 250.0, 0.0),
+        direction: v(0.6, -0.8, 0.0),
+        direction_px: v(0.6, 0.8, 0.0),
+        graspable,
+    }
+}
+
+/// A fiber as the paper method reports it: no graph results (odd-length sequences and a bool
+/// array next to doubles exercise alignment).
 fn fiber(id: u32, flags: u32) -> Fiber {
     Fiber {
         id,
@@ -55,6 +71,37 @@ fn fiber(id: u32, flags: u32) -> Fiber {
         width_px: 3.75,
         width: 3.75e-6,
         pixel_count: 3045,
+        border_ends: [false, false],
+        grasp_points: vec![],
+        contour_length_px: 812.5,
+        contour_length: -0.0,
+        end_to_end_px: 1e300,
+        end_to_end: 5e-324,
+        mean_width_px: 3.0,
+        mean_width: 3e-6,
+        width_profile_px: vec![],
+        width_profile: vec![],
+        curl_index: 0.0,
+        kink_count: -1,
+    }
+}
+
+/// A fiber with the graph method's border ends, grasp points and measurements.
+fn graph_fiber(id: u32) -> Fiber {
+    Fiber {
+        border_ends: [true, false],
+        grasp_points: vec![grasp(170.0, false), grasp(1579.5, true)],
+        contour_length_px: 1490.25,
+        contour_length: 1.49025e-3,
+        end_to_end_px: 1449.0,
+        end_to_end: 1.449e-3,
+        mean_width_px: 3.5,
+        mean_width: 3.5e-6,
+        width_profile_px: vec![3.0, 3.5, 4.0],
+        width_profile: vec![3e-6, 3.5e-6, 4e-6],
+        curl_index: 1490.25 / 1449.0 - 1.0,
+        kink_count: 2,
+        ..fiber(id, Fiber::BORDER_END | Fiber::TOUCHES_BORDER)
     }
 }
 
@@ -68,6 +115,8 @@ fn cases() -> Vec<Case> {
     };
     vec![
         case(fiber(7, Fiber::TOUCHES_BORDER | Fiber::CROSSING)),
+        case(graph_fiber(8)),
+        case(grasp(3.0, true)),
         case(FiberEndpoints {
             header: header.clone(),
             image_frame_id: "camera_optical".into(),
@@ -76,7 +125,12 @@ fn cases() -> Vec<Case> {
             table_position: p(0.1, -0.2, 0.003),
             calibration_name: "zoom_2x".into(),
             threshold: 0.41960784313725,
-            fibers: vec![fiber(0, 0), fiber(1, Fiber::SINGLE_ENDPOINT), fiber(2, 0)],
+            fibers: vec![
+                fiber(0, 0),
+                graph_fiber(1),
+                fiber(2, Fiber::SINGLE_ENDPOINT),
+                graph_fiber(3),
+            ],
             processing_time: Duration {
                 sec: 0,
                 nanosec: 43_000_001,

@@ -44,3 +44,36 @@ float64 width
 
 # Pixels of the (hole-filled) object.
 uint32 pixel_count
+
+# What follows comes from the graph method; with a method that does not provide it
+# (the paper's), numbers are NaN, arrays empty, flags false and kink_count -1.
+
+# Per end, same order as `ends`: true when that end lies on the image border, so it is
+# where the fiber is cut, not a fiber end (BORDER_END is set when either is).
+bool[2] border_ends
+
+# A grasp point near each end, same order as `ends`: 2 entries, or none.
+GraspPoint[] grasp_points
+
+# Length along the centreline from end to end: pixels, and meters in the output frame.
+float64 contour_length_px
+float64 contour_length
+
+# Straight distance between the two ends: pixels, and meters.
+float64 end_to_end_px
+float64 end_to_end
+
+# Mean of the width profile: pixels, and meters.
+float64 mean_width_px
+float64 mean_width
+
+# Width (twice the distance to the background) at equal steps along the centreline
+# (the graph.width_profile_step_px setting): pixels, and meters (same length).
+float64[] width_profile_px
+float64[] width_profile
+
+# contour_length / end_to_end - 1: 0 for a straight fiber (the same in pixels and meters).
+float64 curl_index
+
+# Number of sharp local changes of direction along the centreline; -1 when unknown.
+int32 kink_count

@@ -327,15 +327,7 @@ fn write_result(
                     nanosec: header.stamp.nanosec,
                 },
                 frame_index: index,
-                report: ImageReport {
-                    image: topic.to_string(),
-                    width: detection.width,
-                    height: detection.height,
-                    threshold: detection.threshold,
-                    fibers_dark: detection.fibers_dark,
-                    fibers: &detection.fibers,
-                    elapsed_ms: timing.detect_ms,
-                },
+                report: ImageReport::new(topic.to_string(), detection, timing.detect_ms, None),
             };
             let line = serde_json::to_string(&record).map_err(|err| ReplayError::Output {
                 path: path.clone(),

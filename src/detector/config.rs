@@ -86,6 +86,19 @@ pub struct GraphParams {
     pub clearance_radius_px: f64,
     /// Fibers shorter than this (contour length) are not graspable, px. Default `60`.
     pub min_graspable_length_px: f64,
+    /// `grasp_offset_px` in micrometers, used instead of it when the image scale is known
+    /// ([`DetectorConfig::meters_per_pixel`]); `0` = use the pixel setting. Default `0`.
+    pub grasp_offset_um: f64,
+    /// `clearance_radius_px` in micrometers, used instead of it when the scale is known;
+    /// `0` = use the pixel setting. Default `0`.
+    pub clearance_radius_um: f64,
+    /// `min_graspable_length_px` in micrometers, used instead of it when the scale is known;
+    /// `0` = use the pixel setting. Default `0`.
+    pub min_graspable_length_um: f64,
+    /// When the scale is known, objects whose contour length is under this are fines or
+    /// debris, not fibers, and are not reported, µm. Default `200` (ISO 16065-2 does not count
+    /// particles under 0.2 mm as fibers); `0` keeps them. Without a scale nothing is dropped.
+    pub min_fiber_length_um: f64,
     /// Segmentation by hysteresis for faint fibers: pixels this fraction of the way from the
     /// background level to Otsu's level join the Otsu pixels they touch; `0` turns it off
     /// (plain Otsu, as the paper). Default `0`: on the synthetic sets `0.5` lowered recall
@@ -115,6 +128,10 @@ impl Default for GraphParams {
             grasp_offset_px: 20.0,
             clearance_radius_px: 12.0,
             min_graspable_length_px: 60.0,
+            grasp_offset_um: 0.0,
+            clearance_radius_um: 0.0,
+            min_graspable_length_um: 0.0,
+            min_fiber_length_um: 200.0,
             hysteresis_weak_fraction: 0.0,
             border_margin_px: 2.0,
         }
@@ -122,6 +139,48 @@ impl Default for GraphParams {
 }
 
 impl GraphParams {
+    /// These settings with the micrometer lengths converted to pixels at `meters_per_pixel`
+    /// where they are set (non-zero) and the scale is known; the pixel settings otherwise.
+    ///
+    /// ```
+    /// use fiber_ends::detector::GraphParams;
+    /// let p = GraphParams { grasp_offset_um: 50.0, ..GraphParams::default() };
+    /// assert_eq!(p.in_pixels(Some(2.5e-6)).grasp_offset_px, 20.0);
+    /// assert_eq!(p.in_pixels(None).grasp_offset_px, p.grasp_offset_px);
+    /// // Not set in micrometers: the pixel setting stays.
+    /// assert_eq!(p.in_pixels(Some(2.5e-6)).clearance_radius_px, p.clearance_radius_px);
+    /// ```
+    pub fn in_pixels(&self, meters_per_pixel: Option<f64>) -> GraphParams {
+        let mut out = self.clone();
+        if let Some(scale) = meters_per_pixel {
+            let px = |um: f64, fallback: f64| {
+                if um > 0.0 {
+                    um * 1e-6 / scale
+                } else {
+                    fallback
+                }
+            };
+            out.grasp_offset_px = px(self.grasp_offset_um, self.grasp_offset_px);
+            out.clearance_radius_px = px(self.clearance_radius_um, self.clearance_radius_px);
+            out.min_graspable_length_px =
+                px(self.min_graspable_length_um, self.min_graspable_length_px);
+        }
+        out
+    }
+
+    /// The shortest contour length of a reported fiber in pixels at `meters_per_pixel`; `0`
+    /// (keep everything) without a scale.
+    ///
+    /// ```
+    /// use fiber_ends::detector::GraphParams;
+    /// let p = GraphParams::default();
+    /// assert_eq!(p.min_fiber_length_px(Some(2e-6)), 100.0); // 200 µm at 2 µm/px
+    /// assert_eq!(p.min_fiber_length_px(None), 0.0);
+    /// ```
+    pub fn min_fiber_length_px(&self, meters_per_pixel: Option<f64>) -> f64 {
+        meters_per_pixel.map_or(0.0, |scale| self.min_fiber_length_um * 1e-6 / scale)
+    }
+
     /// Checks ranges: every length and factor must be finite and non-negative, the steps and
     /// windows positive, the angles within (0, 180].
     pub fn validate(&self) -> Result<(), ConfigError> {
@@ -144,6 +203,13 @@ impl GraphParams {
                 self.min_graspable_length_px,
             ),
             ("graph.border_margin_px", self.border_margin_px),
+            ("graph.grasp_offset_um", self.grasp_offset_um),
+            ("graph.clearance_radius_um", self.clearance_radius_um),
+            (
+                "graph.min_graspable_length_um",
+                self.min_graspable_length_um,
+            ),
+            ("graph.min_fiber_length_um", self.min_fiber_length_um),
             (
                 "graph.hysteresis_weak_fraction",
                 self.hysteresis_weak_fraction,
@@ -219,6 +285,11 @@ pub struct DetectorConfig {
     pub method: Method,
     /// Settings of the `graph` method.
     pub graph: GraphParams,
+    /// Size of a pixel in the object plane, meters, when the adapter running the detector knows
+    /// it (a calibration, the node's `meters_per_pixel`, `detect --meters-per-pixel`); the
+    /// micrometer settings of [`GraphParams`] apply only with it. Not read from config files.
+    #[serde(skip)]
+    pub meters_per_pixel: Option<f64>,
 }
 
 impl Default for DetectorConfig {
@@ -230,6 +301,7 @@ impl Default for DetectorConfig {
             min_object_pixels: 0,
             method: Method::Paper,
             graph: GraphParams::default(),
+            meters_per_pixel: None,
         }
     }
 }
@@ -256,6 +328,14 @@ impl DetectorConfig {
                 field: "median_window",
                 reason: format!("must be at most 1001, got {}", self.median_window),
             });
+        }
+        if let Some(scale) = self.meters_per_pixel {
+            if !(scale.is_finite() && scale > 0.0) {
+                return Err(ConfigError {
+                    field: "meters_per_pixel",
+                    reason: format!("must be finite and positive, got {scale}"),
+                });
+            }
         }
         self.graph.validate()
     }

@@ -4,8 +4,8 @@
 
 use crate::detector::{self, Detection, FiberFlag};
 
-use super::fiber_ends_msgs::{Fiber, FiberEndpoints};
-use super::standard::{Duration, Header, Point};
+use super::fiber_ends_msgs::{Fiber, FiberEndpoints, GraspPoint};
+use super::standard::{Duration, Header, Point, Vector3};
 
 /// Why a pixel could not be mapped.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -128,7 +128,39 @@ pub struct FrameCounters {
     pub dropped: u64,
 }
 
-/// One detected fiber as a message; ends that cannot be mapped become NaN.
+/// The unit vector of image direction `d` at pixel `px` in the output frame: the mapped
+/// displacement of a one-pixel step, so a homography's local stretch and rotation apply to it
+/// as to a direction (not as to a point). NaN when it cannot be mapped.
+fn map_direction(mapper: &dyn PixelMapper, px: [f64; 2], d: [f64; 2]) -> Vector3 {
+    let (Ok(a), Ok(b)) = (
+        mapper.map(px, ""),
+        mapper.map([px[0] + d[0], px[1] + d[1]], ""),
+    ) else {
+        return Vector3::NAN;
+    };
+    let v = [b.x - a.x, b.y - a.y, b.z - a.z];
+    let norm = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    if norm > 0.0 && norm.is_finite() {
+        Vector3::new(v[0] / norm, v[1] / norm, v[2] / norm)
+    } else {
+        Vector3::NAN
+    }
+}
+
+fn grasp_message(grasp: &detector::GraspPoint, mapper: &dyn PixelMapper) -> GraspPoint {
+    let [x, y] = grasp.position_px;
+    let [dx, dy] = grasp.direction;
+    GraspPoint {
+        position: mapper.map(grasp.position_px, "").unwrap_or(Point::NAN),
+        position_px: Point::new(x, y, 0.0),
+        direction: map_direction(mapper, grasp.position_px, grasp.direction),
+        direction_px: Vector3::new(dx, dy, 0.0),
+        graspable: grasp.graspable,
+    }
+}
+
+/// One detected fiber as a message; ends that cannot be mapped become NaN. Lengths are
+/// scaled by the mapper's meters per pixel at the fiber's centre.
 pub fn fiber_message(fiber: &detector::Fiber, mapper: &dyn PixelMapper) -> Fiber {
     let mut ends = [Point::NAN; 2];
     let mut ends_px = [Point::NAN; 2];
@@ -153,6 +185,9 @@ pub fn fiber_message(fiber: &detector::Fiber, mapper: &dyn PixelMapper) -> Fiber
     };
     // Area over length is the mean width of a ribbon; meaningless without a skeleton.
     let width_px = fiber.pixel_count as f64 / length_px;
+    let measured = fiber.measurements.as_ref();
+    let measure = |f: fn(&detector::FiberMeasurements) -> f64| measured.map_or(f64::NAN, f);
+    let width_profile_px = measured.map_or_else(Vec::new, |m| m.width_profile_px.clone());
     Fiber {
         id: fiber.id,
         ends,
@@ -164,6 +199,23 @@ pub fn fiber_message(fiber: &detector::Fiber, mapper: &dyn PixelMapper) -> Fiber
         width_px,
         width: width_px * scale,
         pixel_count: u32::try_from(fiber.pixel_count).unwrap_or(u32::MAX),
+        border_ends: fiber.border_ends.unwrap_or_default(),
+        grasp_points: fiber
+            .grasp_points
+            .iter()
+            .flatten()
+            .map(|g| grasp_message(g, mapper))
+            .collect(),
+        contour_length_px: measure(|m| m.contour_length_px),
+        contour_length: measure(|m| m.contour_length_px) * scale,
+        end_to_end_px: measure(|m| m.end_to_end_px),
+        end_to_end: measure(|m| m.end_to_end_px) * scale,
+        mean_width_px: measure(|m| m.mean_width_px),
+        mean_width: measure(|m| m.mean_width_px) * scale,
+        width_profile: width_profile_px.iter().map(|w| w * scale).collect(),
+        width_profile_px,
+        curl_index: measure(|m| m.curl_index),
+        kink_count: measured.map_or(-1, |m| i32::try_from(m.kinks).unwrap_or(i32::MAX)),
     }
 }
 
@@ -265,6 +317,100 @@ mod tests {
         assert_eq!(f.length_px, 20.0);
         assert!((f.width_px - 2.0).abs() < 1e-12);
         assert!((f.width - 2e-6).abs() < 1e-18);
+    }
+
+    #[test]
+    fn without_graph_results_the_graph_fields_say_unknown() {
+        let m = ScaledPixels::new(1e-6).unwrap();
+        let f = fiber_message(&detected(vec![[10.0, 11.0], [29.0, 12.0]], vec![]), &m);
+        assert_eq!(f.border_ends, [false, false]);
+        assert!(f.grasp_points.is_empty() && f.width_profile_px.is_empty());
+        assert!(f.contour_length_px.is_nan() && f.contour_length.is_nan());
+        assert!(f.curl_index.is_nan() && f.mean_width.is_nan());
+        assert_eq!(f.kink_count, -1);
+    }
+
+    #[test]
+    fn graph_results_are_scaled_and_grasp_points_mapped() {
+        let mut d = detected(
+            vec![[0.0, 11.0], [29.0, 12.0]],
+            vec![FiberFlag::BorderEnd, FiberFlag::TouchesBorder],
+        );
+        d.border_ends = Some([true, false]);
+        let grasp = |x: f64, dir: [f64; 2], graspable: bool| detector::GraspPoint {
+            position_px: [x, 11.5],
+            direction: dir,
+            graspable,
+        };
+        d.grasp_points = Some([
+            grasp(8.0, [-1.0, 0.0], false),
+            grasp(21.0, [0.6, 0.8], true),
+        ]);
+        d.measurements = Some(detector::FiberMeasurements {
+            contour_length_px: 30.0,
+            end_to_end_px: 29.0,
+            mean_width_px: 2.5,
+            width_profile_px: vec![2.0, 3.0],
+            curl_index: 30.0 / 29.0 - 1.0,
+            kinks: 1,
+        });
+        let m = ScaledPixels::new(2e-6).unwrap();
+        let f = fiber_message(&d, &m);
+        assert_eq!(f.flags, Fiber::BORDER_END | Fiber::TOUCHES_BORDER);
+        assert_eq!(f.border_ends, [true, false]);
+        assert_eq!(f.grasp_points.len(), 2);
+        let g = &f.grasp_points[1];
+        assert_eq!(g.position_px, Point::new(21.0, 11.5, 0.0));
+        assert!((g.position.x - 42e-6).abs() < 1e-18 && (g.position.y - 23e-6).abs() < 1e-18);
+        // A uniform scale keeps directions; they stay unit vectors, not scaled.
+        assert!((g.direction.x - 0.6).abs() < 1e-12 && (g.direction.y - 0.8).abs() < 1e-12);
+        assert_eq!(g.direction_px, Vector3::new(0.6, 0.8, 0.0));
+        assert!(g.graspable && !f.grasp_points[0].graspable);
+        assert_eq!(f.contour_length_px, 30.0);
+        assert!((f.contour_length - 60e-6).abs() < 1e-18);
+        assert!((f.end_to_end - 58e-6).abs() < 1e-18);
+        assert!((f.mean_width - 5e-6).abs() < 1e-18);
+        assert_eq!(f.width_profile_px, vec![2.0, 3.0]);
+        assert_eq!(f.width_profile.len(), 2);
+        assert!((f.width_profile[1] - 6e-6).abs() < 1e-18);
+        assert!((f.curl_index - 1.0 / 29.0).abs() < 1e-12);
+        assert_eq!(f.kink_count, 1);
+    }
+
+    /// A mapper that stretches x by 2 and swaps the axes: directions follow the local
+    /// stretch and are normalised again.
+    struct Anisotropic;
+    impl PixelMapper for Anisotropic {
+        fn output_frame(&self) -> &str {
+            "stage"
+        }
+        fn frames(&self) -> Vec<String> {
+            vec!["stage".into()]
+        }
+        fn map(&self, px: [f64; 2], _: &str) -> Result<Point, MapError> {
+            Ok(Point::new(px[1], 2.0 * px[0], 0.0))
+        }
+        fn meters_per_pixel_at(&self, _: [f64; 2]) -> Option<f64> {
+            None
+        }
+        fn calibration_name(&self) -> &str {
+            "a"
+        }
+        fn table_position(&self) -> Point {
+            Point::default()
+        }
+    }
+
+    #[test]
+    fn directions_are_mapped_as_directions() {
+        let s = std::f64::consts::FRAC_1_SQRT_2;
+        let v = map_direction(&Anisotropic, [100.0, 50.0], [s, s]);
+        // (s, s) -> (s, 2s), normalised: (1, 2) / sqrt(5).
+        assert!((v.x - 1.0 / 5f64.sqrt()).abs() < 1e-12, "{v:?}");
+        assert!((v.y - 2.0 / 5f64.sqrt()).abs() < 1e-12, "{v:?}");
+        assert!(map_direction(&Anisotropic, [f64::NAN, 0.0], [1.0, 0.0])
+            .x
+            .is_nan());
     }
 
     #[test]

@@ -3,9 +3,26 @@
 use serde::{Deserialize, Serialize};
 
 use super::ros_type;
-use super::standard::{Duration, Header, Point};
+use super::standard::{Duration, Header, Point, Vector3};
 
-/// `fiber_ends_msgs/msg/Fiber`: one fiber's two ends in the output frame and in pixels.
+/// `fiber_ends_msgs/msg/GraspPoint`: where to grip a fiber near one of its ends.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct GraspPoint {
+    /// Meters, in the frame of the enclosing message's header.
+    pub position: Point,
+    /// Pixels (x right, y down, z = 0).
+    pub position_px: Point,
+    /// Unit vector towards the end, in the frame of `position`.
+    pub direction: Vector3,
+    /// Unit vector towards the end in the image.
+    pub direction_px: Vector3,
+    pub graspable: bool,
+}
+ros_type!(GraspPoint, "fiber_ends_msgs", "msg", "GraspPoint");
+
+/// `fiber_ends_msgs/msg/Fiber`: one fiber's two ends in the output frame and in pixels, and
+/// (graph method) border ends, grasp points and measurements; NaN, empty, false or -1 where
+/// the method does not provide them.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Fiber {
     pub id: u32,
@@ -22,6 +39,21 @@ pub struct Fiber {
     pub width_px: f64,
     pub width: f64,
     pub pixel_count: u32,
+    /// Per end: on the image border (where the fiber is cut).
+    pub border_ends: [bool; 2],
+    /// Two entries (same order as `ends`) or none.
+    pub grasp_points: Vec<GraspPoint>,
+    pub contour_length_px: f64,
+    pub contour_length: f64,
+    pub end_to_end_px: f64,
+    pub end_to_end: f64,
+    pub mean_width_px: f64,
+    pub mean_width: f64,
+    pub width_profile_px: Vec<f64>,
+    pub width_profile: Vec<f64>,
+    pub curl_index: f64,
+    /// -1 when unknown.
+    pub kink_count: i32,
 }
 ros_type!(Fiber, "fiber_ends_msgs", "msg", "Fiber");
 

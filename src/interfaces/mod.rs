@@ -12,10 +12,10 @@ pub mod image_convert;
 pub mod standard;
 
 pub use fiber_ends_msgs::{
-    Fiber, FiberEndpoints, GetCalibrationRequest, GetCalibrationResponse, PixelToStageRequest,
-    PixelToStageResponse, SetCalibrationRequest, SetCalibrationResponse,
+    Fiber, FiberEndpoints, GetCalibrationRequest, GetCalibrationResponse, GraspPoint,
+    PixelToStageRequest, PixelToStageResponse, SetCalibrationRequest, SetCalibrationResponse,
 };
-pub use standard::{CompressedImage, Duration, Header, Image, Point, PointStamped, Time};
+pub use standard::{CompressedImage, Duration, Header, Image, Point, PointStamped, Time, Vector3};
 
 /// A ROS 2 interface type name, as `package/kind/Name` (what `ros2 interface show` takes).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

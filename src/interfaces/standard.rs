@@ -1,5 +1,5 @@
 //! Mirrors of the standard ROS 2 messages we use: `builtin_interfaces`,
-//! `std_msgs/Header`, `geometry_msgs/Point`, `sensor_msgs/Image` and `CompressedImage`.
+//! `std_msgs/Header`, `geometry_msgs/Point` and `Vector3`, `sensor_msgs/Image` and `CompressedImage`.
 
 use serde::{Deserialize, Serialize};
 
@@ -78,6 +78,27 @@ impl Point {
 
     pub fn new(x: f64, y: f64, z: f64) -> Point {
         Point { x, y, z }
+    }
+}
+
+/// `geometry_msgs/msg/Vector3`: a direction or displacement.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Vector3 {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+}
+ros_type!(Vector3, "geometry_msgs", "msg", "Vector3");
+
+impl Vector3 {
+    pub const NAN: Vector3 = Vector3 {
+        x: f64::NAN,
+        y: f64::NAN,
+        z: f64::NAN,
+    };
+
+    pub fn new(x: f64, y: f64, z: f64) -> Vector3 {
+        Vector3 { x, y, z }
     }
 }
 

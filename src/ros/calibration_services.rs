@@ -17,7 +17,7 @@ use std::time::Duration;
 use futures::executor::block_on;
 use ros2_client::{
     qos::{Durability, History},
-    Node, QosProfile, ServiceMapping, ServiceTypeName,
+    Node, QosProfile,
 };
 
 use crate::calibration::{fit, CalibrationSet, Correspondence, FitOptions, Model, Setup};
@@ -29,7 +29,7 @@ use crate::interfaces::{
 
 use super::calibrated::ActiveCalibration;
 use super::logging::Logger;
-use super::node::{lock, message_type, ros_name, service_qos, NodeState, Shared};
+use super::node::{lock, message_type, ros_name, serve, NodeState, ParameterUpdates, Shared};
 
 fn refused(message: String) -> SetCalibrationResponse {
     SetCalibrationResponse {
@@ -240,90 +240,67 @@ pub struct Names<'a> {
 }
 
 /// Starts both services and, when configured, the table position subscription.
+/// `parameters` updates the node's declared `calibration_name` when `set_calibration`
+/// activates another calibration.
 pub fn start(
     node: &mut Node,
     names: &Names<'_>,
     shared: &Shared<NodeState>,
+    parameters: ParameterUpdates,
     log: &Arc<Logger>,
 ) -> Result<(), String> {
-    let t = services::SET_CALIBRATION;
-    let set_server = node
-        .create_server::<SetCalibrationRequest, SetCalibrationResponse>(
-            ServiceMapping::Enhanced,
-            &ros_name(names.set_calibration)?,
-            &ServiceTypeName::new(t.package, t.name),
-            service_qos(),
-            service_qos(),
-        )
-        .map_err(|e| format!("service {}: {e:?}", names.set_calibration))?;
-    {
-        let (shared, log) = (shared.clone(), log.clone());
-        let name = names.set_calibration.to_string();
-        std::thread::Builder::new()
-            .name("set-calibration".into())
-            .spawn(move || loop {
-                match block_on(set_server.async_receive_request()) {
-                    Ok((id, request)) => {
-                        // Fit and save outside the lock (fsync can take a while); requests
-                        // are handled one at a time by this thread, and only the calibration
-                        // is swapped in, so a parameter set meanwhile is not undone.
-                        let snapshot = lock(&shared).clone();
-                        let (response, next) = set_calibration(&snapshot, &request);
-                        if let Some(next) = next {
-                            let mut state = lock(&shared);
-                            state.calibration = next.calibration;
-                            state.settings.calibration_name = next.settings.calibration_name;
-                        }
-                        if response.success {
-                            log.info(&format!("{name}: {}", response.message));
-                        } else {
-                            log.warn(&format!("{name}: refused: {}", response.message));
-                        }
-                        if let Err(e) = set_server.send_response(id, response) {
-                            log.warn(&format!("{name}: cannot send the response: {e:?}"));
-                        }
-                    }
-                    Err(e) => {
-                        log.warn(&format!("{name}: cannot read a request: {e:?}"));
-                        std::thread::sleep(Duration::from_millis(10));
-                    }
+    let (state, log_set, name) = (
+        shared.clone(),
+        log.clone(),
+        names.set_calibration.to_string(),
+    );
+    serve(
+        node,
+        names.set_calibration,
+        services::SET_CALIBRATION,
+        log,
+        move |request: SetCalibrationRequest| -> SetCalibrationResponse {
+            // Fit and save outside the lock (fsync can take a while); requests are handled
+            // one at a time by this service's thread, and only the calibration is swapped in,
+            // so a parameter set meanwhile is not undone.
+            let snapshot = lock(&state).clone();
+            let (response, next) = set_calibration(&snapshot, &request);
+            if let Some(next) = next {
+                let active_name = next.settings.calibration_name.clone();
+                {
+                    let mut current = lock(&state);
+                    current.calibration = next.calibration;
+                    current.settings.calibration_name = active_name.clone();
                 }
-            })
-            .map_err(|e| e.to_string())?;
-    }
+                // The parameter shows the calibration in use before the caller hears back.
+                if let Err(e) = parameters.set(
+                    "calibration_name",
+                    ros2_client::ParameterValue::String(active_name),
+                ) {
+                    log_set.warn(&format!(
+                        "{name}: parameter calibration_name not updated: {e}"
+                    ));
+                }
+            }
+            if response.success {
+                log_set.info(&format!("{name}: {}", response.message));
+            } else {
+                log_set.warn(&format!("{name}: refused: {}", response.message));
+            }
+            response
+        },
+    )?;
 
-    let t = services::GET_CALIBRATION;
-    let get_server = node
-        .create_server::<GetCalibrationRequest, GetCalibrationResponse>(
-            ServiceMapping::Enhanced,
-            &ros_name(names.get_calibration)?,
-            &ServiceTypeName::new(t.package, t.name),
-            service_qos(),
-            service_qos(),
-        )
-        .map_err(|e| format!("service {}: {e:?}", names.get_calibration))?;
-    {
-        let (shared, log) = (shared.clone(), log.clone());
-        let name = names.get_calibration.to_string();
-        std::thread::Builder::new()
-            .name("get-calibration".into())
-            .spawn(move || loop {
-                match block_on(get_server.async_receive_request()) {
-                    Ok((id, request)) => {
-                        let state = lock(&shared).clone();
-                        let response = get_calibration(&state, &request);
-                        if let Err(e) = get_server.send_response(id, response) {
-                            log.warn(&format!("{name}: cannot send the response: {e:?}"));
-                        }
-                    }
-                    Err(e) => {
-                        log.warn(&format!("{name}: cannot read a request: {e:?}"));
-                        std::thread::sleep(Duration::from_millis(10));
-                    }
-                }
-            })
-            .map_err(|e| e.to_string())?;
-    }
+    let state = shared.clone();
+    serve(
+        node,
+        names.get_calibration,
+        services::GET_CALIBRATION,
+        log,
+        move |request: GetCalibrationRequest| -> GetCalibrationResponse {
+            get_calibration(&lock(&state).clone(), &request)
+        },
+    )?;
 
     if !names.table_position.is_empty() {
         // Best effort keep-last: matches reliable and sensor-data publishers; only the newest

@@ -62,6 +62,46 @@ pub struct NodeState {
     pub table_from_topic: Option<([f64; 3], crate::interfaces::Time)>,
 }
 
+/// Changes of declared parameters made by the node itself (not through the parameter
+/// services), e.g. `calibration_name` after `set_calibration`. ros2-client keeps the declared
+/// values in the `Node`, which one thread owns once set up; `set` hands the change to it and
+/// waits until it is applied, so the parameter services show it afterwards.
+#[derive(Clone)]
+pub struct ParameterUpdates {
+    sender: std::sync::mpsc::Sender<ParameterUpdate>,
+}
+
+type ParameterUpdate = (
+    String,
+    ParameterValue,
+    std::sync::mpsc::Sender<Result<(), String>>,
+);
+
+impl ParameterUpdates {
+    /// A handle and the receiving end for [`apply_parameter_updates`].
+    fn channel() -> (ParameterUpdates, std::sync::mpsc::Receiver<ParameterUpdate>) {
+        let (sender, receiver) = std::sync::mpsc::channel();
+        (ParameterUpdates { sender }, receiver)
+    }
+
+    /// Sets `name` to `value` as a `ros2 param set` would (validator and set action run).
+    pub fn set(&self, name: &str, value: ParameterValue) -> Result<(), String> {
+        let (ack, done) = std::sync::mpsc::channel();
+        self.sender
+            .send((name.to_string(), value, ack))
+            .map_err(|_| "the node is shutting down".to_string())?;
+        done.recv_timeout(Duration::from_secs(5))
+            .map_err(|_| "the node did not apply the change in time".to_string())?
+    }
+}
+
+/// Owns the node and applies [`ParameterUpdates`] until every handle is gone.
+fn apply_parameter_updates(node: Node, updates: std::sync::mpsc::Receiver<ParameterUpdate>) {
+    for (name, value, ack) in updates {
+        let _ = ack.send(node.set_parameter(&name, value));
+    }
+}
+
 /// The pixel-to-stage mapping for the current state: the calibration when one is
 /// loaded, else pixel scaling in `camera_pixels_scaled`.
 pub fn mapper_for(state: &NodeState) -> Box<dyn PixelMapper> {
@@ -350,6 +390,7 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
         .map_err(|e| format!("publisher {}: {e:?}", topics.debug_image))?;
 
     start_pixel_to_stage(&mut node, &topics, &shared, &log)?;
+    let (parameter_updates, parameter_update_queue) = ParameterUpdates::channel();
     super::calibration_services::start(
         &mut node,
         &super::calibration_services::Names {
@@ -358,6 +399,7 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
             table_position: &topics.table_position,
         },
         &shared,
+        parameter_updates,
         &log,
     )?;
 
@@ -378,9 +420,12 @@ fn run_inner(argv: &[String]) -> Result<(), String> {
         topics.pixel_to_stage,
     ));
 
-    // The worker runs here; `node` stays alive with it.
+    // The node lives on in the thread applying parameter updates; the worker runs here.
+    std::thread::Builder::new()
+        .name("parameter-updates".into())
+        .spawn(move || apply_parameter_updates(node, parameter_update_queue))
+        .map_err(|e| e.to_string())?;
     detection_worker(&slot, &shared, &endpoints_pub, &debug_pub, &log);
-    drop(node);
     Ok(())
 }
 
@@ -523,7 +568,7 @@ pub(super) fn service_qos() -> QosProfile {
 }
 
 /// Answers requests of one service on a thread of its own, with `answer`.
-fn serve<Req, Resp>(
+pub(super) fn serve<Req, Resp>(
     node: &mut Node,
     name: &str,
     service: RosTypeName,
@@ -570,8 +615,15 @@ fn describe(header: &Header) -> String {
     )
 }
 
-fn debug_image(detection: &Detection, gray: &GrayImage, header: &Header, scale: f64) -> Image {
-    let mut rgb = crate::overlay::draw(detection, gray);
+fn debug_image(
+    detection: &Detection,
+    gray: &GrayImage,
+    header: &Header,
+    config: &DetectorConfig,
+    scale: f64,
+) -> Image {
+    let clearance = config.graph.in_pixels(config.meters_per_pixel);
+    let mut rgb = crate::overlay::draw(detection, gray, clearance.clearance_radius_px);
     if scale < 1.0 {
         let w = ((rgb.width() as f64 * scale).round() as u32).max(1);
         let h = ((rgb.height() as f64 * scale).round() as u32).max(1);
@@ -635,7 +687,14 @@ fn detection_worker(
                 continue;
             }
         };
-        let detection = match run_detection(&gray, &settings.detector) {
+        // The micrometer settings use the scale the published lengths use.
+        let mapper = mapper_for(&state);
+        let centre = [gray.width() as f64 / 2.0, gray.height() as f64 / 2.0];
+        let mut config = settings.detector.clone();
+        config.meters_per_pixel = mapper
+            .meters_per_pixel_at(centre)
+            .filter(|s| s.is_finite() && *s > 0.0);
+        let detection = match run_detection(&gray, &config) {
             Ok(d) => d,
             Err(e) => {
                 log.error(&format!(
@@ -645,7 +704,6 @@ fn detection_worker(
                 continue;
             }
         };
-        let mapper = mapper_for(&state);
         let message = endpoints_message(
             &detection,
             &header,
@@ -664,6 +722,7 @@ fn detection_worker(
                 &detection,
                 &gray,
                 &header,
+                &config,
                 settings.debug_image_scale,
             )) {
                 log.warn(&format!("debug image not published: {e:?}"));

@@ -176,20 +176,33 @@ class Peer:
         emit(event="table", point=[x, y, z])
         return True
 
-    def param_step(self, step):
+    def parameter_call(self, make_future):
         from rclpy.parameter_client import AsyncParameterClient
 
         client = AsyncParameterClient(self.node, NODE_NAME)
         if not client.wait_for_services(timeout_sec=self.timeout):
             raise TimeoutError("parameter services not available")
-        future = client.set_parameters([Parameter(step["name"], value=step["value"])])
+        future = make_future(client)
         deadline = time.monotonic() + self.timeout
         while not future.done() and time.monotonic() < deadline:
             self.spin(0.05)
         if not future.done():
-            raise TimeoutError("parameter set did not answer")
-        r = future.result().results[0]
+            raise TimeoutError("parameter service did not answer")
+        return future.result()
+
+    def param_step(self, step):
+        result = self.parameter_call(
+            lambda c: c.set_parameters([Parameter(step["name"], value=step["value"])]))
+        r = result.results[0]
         emit(event="param", name=step["name"], successful=r.successful, reason=r.reason)
+        return True
+
+    def param_get_step(self, step):
+        from rclpy.parameter import parameter_value_to_python
+
+        result = self.parameter_call(lambda c: c.get_parameters(step["names"]))
+        values = [parameter_value_to_python(v) for v in result.values]
+        emit(event="param_get", values=dict(zip(step["names"], values)))
         return True
 
 
@@ -210,7 +223,8 @@ def main():
         with open(args.steps) as f:
             steps = json.load(f)
         handlers = {"frame": peer.frame_step, "set": peer.set_step, "get": peer.get_step,
-                    "table": peer.table_step, "param": peer.param_step}
+                    "table": peer.table_step, "param": peer.param_step,
+                    "param_get": peer.param_get_step}
         for step in steps:
             if not handlers[step["do"]](step):
                 code = 1

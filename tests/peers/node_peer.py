@@ -44,6 +44,10 @@ def nan_to_none(x):
     return None if isinstance(x, float) and math.isnan(x) else x
 
 
+def xyz(v):
+    return [nan_to_none(v.x), nan_to_none(v.y), nan_to_none(v.z)]
+
+
 def endpoints_json(msg):
     return {
         "stamp": [msg.header.stamp.sec, msg.header.stamp.nanosec],
@@ -60,6 +64,23 @@ def endpoints_json(msg):
                 "flags": f.flags,
                 "ends_px": [[nan_to_none(p.x), nan_to_none(p.y), p.z] for p in f.ends_px],
                 "ends": [[nan_to_none(p.x), nan_to_none(p.y), nan_to_none(p.z)] for p in f.ends],
+                "border_ends": [bool(b) for b in f.border_ends],
+                "grasp_points": [
+                    {
+                        "position": xyz(g.position),
+                        "position_px": xyz(g.position_px),
+                        "direction": xyz(g.direction),
+                        "direction_px": xyz(g.direction_px),
+                        "graspable": g.graspable,
+                    }
+                    for g in f.grasp_points
+                ],
+                **{name: nan_to_none(getattr(f, name)) for name in (
+                    "contour_length_px", "contour_length", "end_to_end_px", "end_to_end",
+                    "mean_width_px", "mean_width", "curl_index")},
+                "width_profile_px": [float(w) for w in f.width_profile_px],
+                "width_profile": [float(w) for w in f.width_profile],
+                "kink_count": f.kink_count,
             }
             for f in msg.fibers
         ],

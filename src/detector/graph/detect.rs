@@ -44,6 +44,8 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
     };
     let skeleton = thin(&segmentation.mask);
     let components = &segmentation.components;
+    let params = config.graph.in_pixels(config.meters_per_pixel);
+    let min_length_px = config.graph.min_fiber_length_px(config.meters_per_pixel);
     let mut fibers = Vec::new();
     for (k, info) in components.info.iter().enumerate() {
         let label = k as u32 + 1;
@@ -56,9 +58,12 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
             &component_skeleton,
             origin,
             &segmentation.mask,
-            &config.graph,
+            &params,
         );
         for graph_fiber in found {
+            if graph_fiber.measurements.contour_length_px < min_length_px {
+                continue; // fines or debris, not a fiber
+            }
             let mut fiber = Fiber {
                 id: fibers.len() as u32,
                 pixel_count: info.pixel_count,
@@ -79,5 +84,60 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
         threshold: segmentation.threshold,
         fibers_dark: segmentation.polarity == Polarity::Dark,
         fibers,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::detector::Method;
+
+    /// A dark straight fiber 5 px wide and about 80 px long.
+    fn straight_fiber() -> GrayImage {
+        let (w, h) = (120, 40);
+        let mut pixels = vec![220u8; w * h];
+        for y in 18..23 {
+            for x in 20..100 {
+                pixels[y * w + x] = 40;
+            }
+        }
+        GrayImage::from_u8(w, h, pixels).unwrap()
+    }
+
+    #[test]
+    fn fines_under_the_minimum_length_are_dropped_only_with_a_scale() {
+        let image = straight_fiber();
+        let at = |meters_per_pixel| DetectorConfig {
+            method: Method::Graph,
+            meters_per_pixel,
+            ..DetectorConfig::default()
+        };
+        // No scale: nothing is dropped. 4 µm/px: 200 µm is 50 px, the fiber stays.
+        assert_eq!(detect_graph(&image, &at(None)).fibers.len(), 1);
+        assert_eq!(detect_graph(&image, &at(Some(4e-6))).fibers.len(), 1);
+        // 1 µm/px: the fiber is about 80 µm long, a fine.
+        assert!(detect_graph(&image, &at(Some(1e-6))).fibers.is_empty());
+    }
+
+    #[test]
+    fn micrometer_grasp_settings_follow_the_scale() {
+        let image = straight_fiber();
+        let config = DetectorConfig {
+            method: Method::Graph,
+            meters_per_pixel: Some(2e-6),
+            graph: crate::detector::GraphParams {
+                grasp_offset_um: 30.0, // 15 px
+                min_fiber_length_um: 0.0,
+                ..Default::default()
+            },
+            ..DetectorConfig::default()
+        };
+        let fiber = &detect_graph(&image, &config).fibers[0];
+        let grasp = fiber.grasp_points.unwrap();
+        for (end, g) in fiber.endpoints_px.iter().zip(grasp) {
+            let d =
+                ((end[0] - g.position_px[0]).powi(2) + (end[1] - g.position_px[1]).powi(2)).sqrt();
+            assert!((d - 15.0).abs() < 1.5, "{end:?} -> {:?}", g.position_px);
+        }
     }
 }
