@@ -170,10 +170,10 @@ impl NodeSettings {
         if let Ok(json) = serde_json::to_value(&self.detector) {
             flatten(DETECTOR_PREFIX, &json, &mut out);
         }
-        // With the graph method's settings the ListParameters response grows to
-        // about 1.4 kB, and RustDDS 0.15.1 then sends a sample that rclpy never
-        // receives (the size check in its rtps/message.rs fires in debug builds).
-        // Until that is fixed they are set through a params file only.
+        // With the graph method's settings the ListParameters reply needs more than one
+        // datagram, and RustDDS 0.15.1 writes a stray byte into every fragmented sample with
+        // inline QoS (service replies): rclpy never gets it. Cause and fix in DEVELOPERS.md;
+        // until then they keep their defaults in the node.
         out.retain(|(name, _)| !name.starts_with(GRAPH_PREFIX));
         let s = |v: &String| ParameterValue::String(v.clone());
         out.extend([

@@ -2,7 +2,7 @@
 # Publish -> result latency of `fiber-ends node` at 15 fps with 1600x1200 mono8
 # frames, measured by an rclpy peer; also the node's peak RSS (VmHWM).
 #
-# Usage: tests/bench/node_latency.sh [IMAGE.png] [-- extra node_latency.py args]
+# Usage: [METHOD=paper|graph] tests/bench/node_latency.sh [IMAGE.png] [-- extra node_latency.py args]
 # Defaults: testdata/dry_straight_1600x1200.png when present, else a frame made
 # by `fiber-ends synth --scenario dry_straight`; 300 frames, best-effort. Uses the release build, a private
 # ROS_DOMAIN_ID and loopback-only discovery.
@@ -19,9 +19,12 @@ image="${1:-$root/testdata/dry_straight_1600x1200.png}"
 [[ $# -gt 0 ]] && shift
 [[ "${1:-}" == "--" ]] && shift
 
-# PROFILE=debug measures the debug build instead (much slower detection).
+# PROFILE=debug measures the debug build instead (much slower detection); NO_BUILD=1 skips
+# the build.
 profile="${PROFILE:-release}"
-if [[ "$profile" == release ]]; then
+if [[ -n "${NO_BUILD:-}" ]]; then
+    : # NO_BUILD=1: measure the binary already in target/ (e.g. the one `cargo test --release` built)
+elif [[ "$profile" == release ]]; then
     (cd "$root" && cargo build --release --quiet)
 else
     (cd "$root" && cargo build --quiet)
@@ -79,11 +82,14 @@ else:
 print(f"{w}x{h}", file=sys.stderr)
 PY
 
-"$bin" node --ros-args --log-level warn 2>"$work/node.log" &
+method_args=()
+[[ -n "${METHOD:-}" ]] && method_args=(-p "detector.method:=$METHOD")
+"$bin" node --ros-args --log-level warn "${method_args[@]}" 2>"$work/node.log" &
 node_pid=$!
 
 python "$root/tests/bench/node_latency.py" --image "$work/frame.raw" "$@" | tee "$work/summary.json"
 peak_kb="$(awk '/VmHWM/ {print $2}' "/proc/$node_pid/status")"
-echo "node peak RSS (VmHWM): $((peak_kb / 1024)) MiB ($profile build, load average: $(cut -d' ' -f1-3 /proc/loadavg))"
+echo "node peak RSS (VmHWM): $((peak_kb / 1024)) MiB ($profile build, method ${METHOD:-default}, $(nproc) cores)"
+echo "load: $(uptime)"
 echo "node log (warnings and errors):"
 sed -n '1,20p' "$work/node.log"
