@@ -182,11 +182,13 @@ mod tests {
         let rgb = draw(&det, &img, 8.0);
         // Clearance circles of radius 8 around each grasp point, in the grasp point's colour.
         assert_eq!(rgb.get_pixel(43, 12).0, GRASPABLE);
-        assert_eq!(rgb.get_pixel(51, 20).0, GRASPABLE);
+        assert_eq!(rgb.get_pixel(35, 20).0, GRASPABLE);
         assert_eq!(rgb.get_pixel(12, 28).0, NOT_GRASPABLE);
         assert_eq!(rgb.get_pixel(43, 20).0, GRASPABLE); // the dot at the point
-        assert_eq!(rgb.get_pixel(43, 16).0, [200; 3]); // inside the circle: untouched
-                                                       // The real end is a red disc; the border end a magenta square outline, hollow.
+                                                        // Inside the circle, off the dot: untouched.
+        assert_eq!(rgb.get_pixel(43, 16).0, [200; 3]);
+        // The real end is a red disc (drawn last, over the circle); the border end a magenta
+        // square outline, hollow.
         assert_eq!(rgb.get_pixel(55, 20).0, END);
         assert_eq!(rgb.get_pixel(5, 17).0, BORDER_END);
         assert_eq!(rgb.get_pixel(0, 15).0, BORDER_END);
