@@ -145,7 +145,7 @@ impl GraphParams {
     /// ```
     /// use fiber_ends::detector::GraphParams;
     /// let p = GraphParams { grasp_offset_um: 50.0, ..GraphParams::default() };
-    /// assert_eq!(p.in_pixels(Some(2.5e-6)).grasp_offset_px, 20.0);
+    /// assert!((p.in_pixels(Some(2.5e-6)).grasp_offset_px - 20.0).abs() < 1e-9);
     /// assert_eq!(p.in_pixels(None).grasp_offset_px, p.grasp_offset_px);
     /// // Not set in micrometers: the pixel setting stays.
     /// assert_eq!(p.in_pixels(Some(2.5e-6)).clearance_radius_px, p.clearance_radius_px);
