@@ -61,7 +61,12 @@ fn detector_accuracy_stays_at_the_recorded_baseline() {
             .iter()
             .filter(|(_, truth)| run.scenarios.contains_key(&truth.scenario))
             .map(|(image, truth)| {
-                let detection = detect(image, &run.config);
+                // The image's scale, as a calibrated cell knows it (`fiber-ends evaluate` does the same).
+                let config = DetectorConfig {
+                    meters_per_pixel: Some(truth.um_per_px * 1e-6),
+                    ..run.config.clone()
+                };
+                let detection = detect(image, &config);
                 let ends: Vec<Vec<[f64; 2]>> = detection
                     .fibers
                     .iter()

@@ -17,6 +17,7 @@ pub const STANDARD_DEFINITIONS: &[(&str, &str)] = &[
     ("builtin_interfaces/Time", "int32 sec\nuint32 nanosec\n"),
     ("builtin_interfaces/Duration", "int32 sec\nuint32 nanosec\n"),
     ("geometry_msgs/Point", "float64 x\nfloat64 y\nfloat64 z\n"),
+    ("geometry_msgs/Vector3", "float64 x\nfloat64 y\nfloat64 z\n"),
 ];
 
 const PRIMITIVES: &[&str] = &[
@@ -131,6 +132,10 @@ const FIBER_ENDS_DEFINITIONS: &[(&str, &str)] = &[
         "fiber_ends_msgs/Fiber",
         include_str!("../../msg/msg/Fiber.msg"),
     ),
+    (
+        "fiber_ends_msgs/GraspPoint",
+        include_str!("../../msg/msg/GraspPoint.msg"),
+    ),
 ];
 
 /// The schema text of `fiber_ends_msgs/msg/FiberEndpoints` as rosbag2 would embed it.
@@ -172,6 +177,8 @@ mod tests {
             "builtin_interfaces/Time",
             "geometry_msgs/Point",
             "fiber_ends_msgs/Fiber",
+            "fiber_ends_msgs/GraspPoint",
+            "geometry_msgs/Vector3",
             "builtin_interfaces/Duration",
         ] {
             let line = format!("{SEPARATOR}\nMSG: {name}\n");

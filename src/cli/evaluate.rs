@@ -9,6 +9,7 @@ use super::settings::DetectorArgs;
 use crate::detector::{detect, Detection, DetectorConfig};
 use crate::synth::dataset::list_dir;
 use crate::synth::score::{by_scenario, markdown_table, score_image, ImageScore, ScenarioScore};
+use crate::synth::truth::ImageTruth;
 use crate::synth::{generate, Scenario, SynthParams};
 
 #[derive(Debug, Args)]
@@ -55,6 +56,15 @@ pub fn detected_ends(detection: &Detection) -> Vec<Vec<[f64; 2]>> {
         .collect()
 }
 
+/// `config` with the image's scale, as a calibrated cell knows it (the micrometer settings of
+/// the graph method need it).
+fn calibrated(config: &DetectorConfig, truth: &ImageTruth) -> DetectorConfig {
+    DetectorConfig {
+        meters_per_pixel: Some(truth.um_per_px * 1e-6).filter(|s| s.is_finite() && *s > 0.0),
+        ..config.clone()
+    }
+}
+
 pub fn run(args: EvaluateArgs) -> Result<(), String> {
     let scenarios = Scenario::parse_list(&args.scenario).map_err(|e| e.to_string())?;
     let config = args.detector.resolve()?;
@@ -65,7 +75,7 @@ pub fn run(args: EvaluateArgs) -> Result<(), String> {
             match entry.load() {
                 Ok((image, truth)) => {
                     if scenarios.iter().any(|s| s.name() == truth.scenario) {
-                        let detection = detect(&image, &config);
+                        let detection = detect(&image, &calibrated(&config, &truth));
                         let score = score_image(&truth, &detected_ends(&detection));
                         scored.push((truth.scenario, score));
                     }
@@ -88,7 +98,7 @@ pub fn run(args: EvaluateArgs) -> Result<(), String> {
             for index in 0..args.n {
                 let made =
                     generate(scenario, args.seed, index, &params).map_err(|e| e.to_string())?;
-                let detection = detect(&made.image, &config);
+                let detection = detect(&made.image, &calibrated(&config, &made.truth));
                 let score = score_image(&made.truth, &detected_ends(&detection));
                 scored.push((made.truth.scenario, score));
             }
