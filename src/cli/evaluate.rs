@@ -8,7 +8,9 @@ use serde::Serialize;
 use super::settings::DetectorArgs;
 use crate::detector::{detect, Detection, DetectorConfig};
 use crate::synth::dataset::list_dir;
-use crate::synth::score::{by_scenario, markdown_table, score_image, ImageScore, ScenarioScore};
+use crate::synth::score::{
+    by_scenario, markdown_table, score_image, FlagCounts, ImageScore, ScenarioScore,
+};
 use crate::synth::truth::ImageTruth;
 use crate::synth::{generate, Scenario, SynthParams};
 
@@ -45,6 +47,7 @@ struct Report<'a> {
     source: String,
     config: &'a DetectorConfig,
     scenarios: Vec<ScenarioScore>,
+    flags: FlagCounts,
 }
 
 /// The ends a detection reports, fiber by fiber, as the scorer takes them.
@@ -70,6 +73,7 @@ pub fn run(args: EvaluateArgs) -> Result<(), String> {
     let config = args.detector.resolve()?;
     let mut scored: Vec<(String, ImageScore)> = Vec::new();
     let mut failures = 0usize;
+    let mut flags = FlagCounts::default();
     let source = if let Some(dir) = &args.data {
         for entry in list_dir(dir).map_err(|e| e.to_string())? {
             match entry.load() {
@@ -77,6 +81,7 @@ pub fn run(args: EvaluateArgs) -> Result<(), String> {
                     if scenarios.iter().any(|s| s.name() == truth.scenario) {
                         let detection = detect(&image, &calibrated(&config, &truth));
                         let score = score_image(&truth, &detected_ends(&detection));
+                        flags.add(&FlagCounts::of_image(&truth, &detection.fibers, &score));
                         scored.push((truth.scenario, score));
                     }
                 }
@@ -100,6 +105,11 @@ pub fn run(args: EvaluateArgs) -> Result<(), String> {
                     generate(scenario, args.seed, index, &params).map_err(|e| e.to_string())?;
                 let detection = detect(&made.image, &calibrated(&config, &made.truth));
                 let score = score_image(&made.truth, &detected_ends(&detection));
+                flags.add(&FlagCounts::of_image(
+                    &made.truth,
+                    &detection.fibers,
+                    &score,
+                ));
                 scored.push((made.truth.scenario, score));
             }
         }
@@ -114,12 +124,15 @@ pub fn run(args: EvaluateArgs) -> Result<(), String> {
             source,
             config: &config,
             scenarios: totals,
+            flags,
         };
         let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
         println!("{text}");
     } else {
         println!("Source: {source}\n");
         print!("{}", markdown_table(&totals));
+        println!("\nFlags over all scenarios (entangled: graph method only):\n");
+        print!("{}", flags.markdown());
     }
     match failures {
         0 => Ok(()),

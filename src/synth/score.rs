@@ -20,6 +20,7 @@
 //! assert_eq!(total.p95_error_px.map(|e| e <= 3.0), Some(true));
 //! ```
 
+use crate::detector::{Fiber, FiberFlag};
 use serde::{Deserialize, Serialize};
 
 use super::truth::ImageTruth;
@@ -340,5 +341,182 @@ mod tests {
             table.contains("| wet | 0.0 % | - | - | - | 1 | 4 | 0 |"),
             "{table}"
         );
+    }
+}
+
+/// How well a detection's flags agree with the ground truth: entanglement and border ends.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FlagCounts {
+    /// Images with at least one crossing or touching pair of fibers.
+    pub images_with_crossings: usize,
+    /// Of those, images where at least one detected fiber is flagged `entangled`.
+    pub images_flagged_entangled: usize,
+    /// True fibers crossing no other whose first end was found.
+    pub isolated_fibers: usize,
+    /// Of those, the ones whose detected fiber is flagged `entangled`.
+    pub isolated_flagged_entangled: usize,
+    /// Found true ends where the fiber is cut by the image border.
+    pub border_ends: usize,
+    /// Of those, the ones the detection marks as border ends.
+    pub border_ends_marked: usize,
+    /// Found true ends that are real fiber ends.
+    pub fiber_ends: usize,
+    /// Of those, the ones wrongly marked as border ends.
+    pub fiber_ends_marked_border: usize,
+}
+
+impl FlagCounts {
+    /// Counts for one image: `fibers` is the detection, `score` its end matching
+    /// ([`score_image`] of the same fibers' ends, in the same order).
+    pub fn of_image(truth: &ImageTruth, fibers: &[Fiber], score: &ImageScore) -> FlagCounts {
+        let owner: Vec<(usize, usize)> = fibers
+            .iter()
+            .enumerate()
+            .flat_map(|(f, fiber)| (0..fiber.endpoints_px.len()).map(move |k| (f, k)))
+            .collect();
+        let entangled = |f: &Fiber| f.flags.contains(&FiberFlag::Entangled);
+        let mut counts = FlagCounts::default();
+        if truth.fibers.iter().any(|f| !f.crosses_other.is_empty()) {
+            counts.images_with_crossings = 1;
+            counts.images_flagged_entangled = usize::from(fibers.iter().any(entangled));
+        }
+        for &(t, d, _) in &score.matches {
+            let (Some(true_fiber), Some(&(f, k))) = (truth.fibers.get(t / 2), owner.get(d)) else {
+                continue;
+            };
+            let fiber = &fibers[f];
+            if t % 2 == 0 && true_fiber.crosses_other.is_empty() {
+                counts.isolated_fibers += 1;
+                counts.isolated_flagged_entangled += usize::from(entangled(fiber));
+            }
+            let marked = fiber.border_ends.is_some_and(|b| b.get(k) == Some(&true));
+            if true_fiber.end_at_border[t % 2] {
+                counts.border_ends += 1;
+                counts.border_ends_marked += usize::from(marked);
+            } else {
+                counts.fiber_ends += 1;
+                counts.fiber_ends_marked_border += usize::from(marked);
+            }
+        }
+        counts
+    }
+
+    pub fn add(&mut self, other: &FlagCounts) {
+        self.images_with_crossings += other.images_with_crossings;
+        self.images_flagged_entangled += other.images_flagged_entangled;
+        self.isolated_fibers += other.isolated_fibers;
+        self.isolated_flagged_entangled += other.isolated_flagged_entangled;
+        self.border_ends += other.border_ends;
+        self.border_ends_marked += other.border_ends_marked;
+        self.fiber_ends += other.fiber_ends;
+        self.fiber_ends_marked_border += other.fiber_ends_marked_border;
+    }
+
+    /// A markdown table of the counts with their rates.
+    pub fn markdown(&self) -> String {
+        let rate = |n: usize, of: usize| {
+            if of == 0 {
+                "-".to_string()
+            } else {
+                format!("{:.1} %", 100.0 * n as f64 / of as f64)
+            }
+        };
+        format!(
+            "| flag check | count | rate |\n|---|---:|---:|\n\
+             | images with crossings flagged entangled | {} of {} | {} |\n\
+             | isolated fibers flagged entangled | {} of {} | {} |\n\
+             | border ends marked | {} of {} | {} |\n\
+             | real ends marked as border ends | {} of {} | {} |\n",
+            self.images_flagged_entangled,
+            self.images_with_crossings,
+            rate(self.images_flagged_entangled, self.images_with_crossings),
+            self.isolated_flagged_entangled,
+            self.isolated_fibers,
+            rate(self.isolated_flagged_entangled, self.isolated_fibers),
+            self.border_ends_marked,
+            self.border_ends,
+            rate(self.border_ends_marked, self.border_ends),
+            self.fiber_ends_marked_border,
+            self.fiber_ends,
+            rate(self.fiber_ends_marked_border, self.fiber_ends),
+        )
+    }
+}
+
+#[cfg(test)]
+mod flag_tests {
+    use super::*;
+    use crate::synth::truth::FiberTruth;
+
+    fn truth_fiber(ends: [[f64; 2]; 2], end_at_border: [bool; 2], crosses: Vec<u32>) -> FiberTruth {
+        FiberTruth {
+            id: 0,
+            ends_px: ends,
+            end_at_border,
+            width_px: 8.0,
+            length_px: 100.0,
+            touches_border: end_at_border.contains(&true),
+            crosses_other: crosses,
+            centreline_px: ends.to_vec(),
+        }
+    }
+
+    fn detected(ends: [[f64; 2]; 2], border_ends: [bool; 2], flags: Vec<FiberFlag>) -> Fiber {
+        Fiber {
+            endpoints_px: ends.to_vec(),
+            border_ends: Some(border_ends),
+            flags,
+            ..Fiber::default()
+        }
+    }
+
+    #[test]
+    fn counts_entanglement_and_border_end_agreement() {
+        let truth = ImageTruth {
+            scenario: "test".into(),
+            seed: 0,
+            index: 0,
+            width: 400,
+            height: 300,
+            bit_depth: 8,
+            um_per_px: 3.0,
+            fibers_dark: true,
+            illumination_depth: 0.0,
+            fibers: vec![
+                // Isolated, cut by the left border.
+                truth_fiber([[0.0, 50.0], [150.0, 50.0]], [true, false], vec![]),
+                // A crossing pair.
+                truth_fiber([[200.0, 100.0], [380.0, 280.0]], [false, false], vec![2]),
+                truth_fiber([[200.0, 280.0], [380.0, 100.0]], [false, false], vec![1]),
+            ],
+            debris: Vec::new(),
+        };
+        let fibers = vec![
+            // Both ends found; the cut end marked, but the real end wrongly too; flagged entangled.
+            detected(
+                [[1.0, 50.0], [149.0, 51.0]],
+                [true, true],
+                vec![FiberFlag::Entangled],
+            ),
+            detected([[201.0, 101.0], [379.0, 279.0]], [false, false], vec![]),
+        ];
+        let ends: Vec<Vec<[f64; 2]>> = fibers.iter().map(|f| f.endpoints_px.clone()).collect();
+        let score = score_image(&truth, &ends);
+        let counts = FlagCounts::of_image(&truth, &fibers, &score);
+        assert_eq!(counts.images_with_crossings, 1);
+        assert_eq!(counts.images_flagged_entangled, 1);
+        assert_eq!(
+            (counts.isolated_fibers, counts.isolated_flagged_entangled),
+            (1, 1)
+        );
+        assert_eq!((counts.border_ends, counts.border_ends_marked), (1, 1));
+        assert_eq!((counts.fiber_ends, counts.fiber_ends_marked_border), (3, 1));
+        let mut total = FlagCounts::default();
+        total.add(&counts);
+        total.add(&counts);
+        assert_eq!(total.fiber_ends, 6);
+        assert!(total
+            .markdown()
+            .contains("| border ends marked | 2 of 2 | 100.0 % |"));
     }
 }
