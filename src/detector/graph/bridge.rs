@@ -44,7 +44,8 @@ struct End {
 /// }
 /// for y in 20..25 { for x in 5..75 { mask.set(x, y, true); } }
 /// let labels = Components::label(&mask).labels;
-/// let bridges = bridge_cracks(&mut mask, &thin(&mask), &labels);
+/// let skeleton = thin(&mask);
+/// let bridges = bridge_cracks(&mut mask, &skeleton, &labels);
 /// assert_eq!(bridges, 1);
 /// assert!(mask.get(38, 7) && mask.get(39, 7));
 /// assert_eq!(Components::label(&mask).info.len(), 2);
