@@ -90,6 +90,23 @@ impl NodeRun {
     }
 }
 
+/// A parameter value as the peer's `plain` reports it.
+fn plain(value: &ros2_client::ParameterValue) -> Value {
+    use ros2_client::ParameterValue as P;
+    match value {
+        P::NotSet => Value::Null,
+        P::Boolean(b) => (*b).into(),
+        P::Integer(i) => (*i).into(),
+        P::Double(d) => (*d).into(),
+        P::String(s) => s.as_str().into(),
+        P::ByteArray(v) => v.clone().into(),
+        P::BooleanArray(v) => v.clone().into(),
+        P::IntegerArray(v) => v.clone().into(),
+        P::DoubleArray(v) => v.clone().into(),
+        P::StringArray(v) => v.clone().into(),
+    }
+}
+
 fn rand_suffix() -> String {
     use std::sync::atomic::{AtomicU32, Ordering};
     static N: AtomicU32 = AtomicU32::new(0);
@@ -380,6 +397,8 @@ fn graph_method_results_carry_border_ends_grasp_points_and_measurements() {
             "detector.method:=graph",
             "-p",
             "meters_per_pixel:=4.0e-6",
+            "-p",
+            "detector.graph.grasp_offset_px:=30.0",
         ],
     );
     let png = test_image("border_0000.png", false, node.dir());
@@ -387,7 +406,20 @@ fn graph_method_results_carry_border_ends_grasp_points_and_measurements() {
     let events = node.peer(&["roundtrip", spec.to_str().unwrap(), "--stamp-sec", "7000"]);
     let result = event(&events, "result");
     let published = result["fibers"].as_array().unwrap();
-    let reference = reference_fibers(&png, &["--method", "graph", "--meters-per-pixel", "4e-6"]);
+    // The graph setting given at start-up is the one the detect command is given here.
+    let config = node.dir().join("graph.yaml");
+    std::fs::write(&config, "graph:\n  grasp_offset_px: 30.0\n").unwrap();
+    let reference = reference_fibers(
+        &png,
+        &[
+            "--method",
+            "graph",
+            "--meters-per-pixel",
+            "4e-6",
+            "--config",
+            config.to_str().unwrap(),
+        ],
+    );
     assert_eq!(published.len(), reference.len(), "{result}");
     assert!(!published.is_empty());
     let mut border_ends = 0;
@@ -528,7 +560,9 @@ fn parameters_are_listed_got_and_set_and_a_valid_set_changes_the_next_result() {
                    ["image_topic", "/elsewhere"],
                    ["meters_per_pixel", 0.0],
                    ["meters_per_pixel", 3.0e-6],
-                   ["detector.median_window", 0]]"#;
+                   ["detector.median_window", 0],
+                   ["detector.graph.spur_factor", -1.0],
+                   ["detector.graph.clearance_radius_px", 15.0]]"#;
     let events = node.peer(&["params", "fiber_ends", "--sets", sets]);
 
     let names = event(&events, "list")["names"].as_array().unwrap().clone();
@@ -540,6 +574,12 @@ fn parameters_are_listed_got_and_set_and_a_valid_set_changes_the_next_result() {
     assert_eq!(got["detector.min_major_axis_ratio"], 0.3);
     assert_eq!(got["meters_per_pixel"], 1e-6);
     assert_eq!(got["detector.polarity"], "auto");
+    assert_eq!(got["detector.graph.grasp_offset_px"], 20.0);
+    // Every declared value comes back, the graph settings included.
+    let all = event(&events, "get_all")["values"].as_object().unwrap();
+    for (name, value) in &defaults {
+        assert_eq!(all[name.as_str()], plain(value), "{name}");
+    }
 
     let sets: Vec<&Value> = events.iter().filter(|e| e["event"] == "set").collect();
     let outcome: Vec<(bool, &str)> = sets
@@ -568,6 +608,11 @@ fn parameters_are_listed_got_and_set_and_a_valid_set_changes_the_next_result() {
         "{outcome:?}"
     );
     assert!(outcome[4].0 && outcome[5].0, "{outcome:?}");
+    assert!(
+        !outcome[6].0 && outcome[6].1.contains("graph.spur_factor"),
+        "{outcome:?}"
+    );
+    assert!(outcome[7].0, "{outcome:?}");
 
     // Refused sets kept the old values.
     let after = event(&events, "after")["values"]
@@ -578,6 +623,8 @@ fn parameters_are_listed_got_and_set_and_a_valid_set_changes_the_next_result() {
     assert_eq!(after[1], "auto");
     assert_eq!(after[2], "/camera/image_raw");
     assert_eq!(after[4], 3.0e-6);
+    assert_eq!(after[6], 1.5);
+    assert_eq!(after[7], 15.0);
 
     // The next result uses the new scale.
     let png = test_image("dry_straight_1600x1200.png", false, node.dir());

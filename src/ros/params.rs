@@ -15,8 +15,6 @@ use super::args::yaml_to_param;
 
 /// Prefix of the detector's parameters.
 pub const DETECTOR_PREFIX: &str = "detector.";
-/// The graph method's settings: accepted from params files, not declared (see `parameters`).
-const GRAPH_PREFIX: &str = "detector.graph.";
 
 /// Everything the node can be told through parameters.
 #[derive(Clone, Debug, PartialEq)]
@@ -170,11 +168,6 @@ impl NodeSettings {
         if let Ok(json) = serde_json::to_value(&self.detector) {
             flatten(DETECTOR_PREFIX, &json, &mut out);
         }
-        // With the graph method's settings the ListParameters reply needs more than one
-        // datagram, and RustDDS 0.15.1 writes a stray byte into every fragmented sample with
-        // inline QoS (service replies): rclpy never gets it. Cause and fix in DEVELOPERS.md;
-        // until then they keep their defaults in the node.
-        out.retain(|(name, _)| !name.starts_with(GRAPH_PREFIX));
         let s = |v: &String| ParameterValue::String(v.clone());
         out.extend([
             ("image_topic".into(), s(&self.image_topic)),
@@ -583,23 +576,6 @@ mod shipped_config {
         );
         let mut in_file: Vec<&str> = from_file.iter().map(|(n, _)| n.as_str()).collect();
         let mut declared: Vec<String> = defaults.parameters().into_iter().map(|(n, _)| n).collect();
-        // The graph settings are documented in the file but not declared (see `parameters`).
-        let mut graph_in_file: Vec<&str> = in_file
-            .iter()
-            .copied()
-            .filter(|n| n.starts_with(GRAPH_PREFIX))
-            .collect();
-        in_file.retain(|n| !n.starts_with(GRAPH_PREFIX));
-        let mut graph_params = Vec::new();
-        let json = serde_json::to_value(&defaults.detector.graph).unwrap();
-        flatten(GRAPH_PREFIX, &json, &mut graph_params);
-        let mut graph_fields: Vec<String> = graph_params.into_iter().map(|(n, _)| n).collect();
-        graph_in_file.sort();
-        graph_fields.sort();
-        assert_eq!(
-            graph_in_file, graph_fields,
-            "every graph setting documented once"
-        );
         in_file.sort();
         declared.sort();
         assert_eq!(

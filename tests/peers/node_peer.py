@@ -256,9 +256,14 @@ def params(node, args):
 
     listed = call(client.list_parameters([], 0))
     emit(event="list", names=sorted(listed.result.names))
-    names = ["detector.min_major_axis_ratio", "meters_per_pixel", "detector.polarity"]
+    names = ["detector.min_major_axis_ratio", "meters_per_pixel", "detector.polarity",
+             "detector.graph.grasp_offset_px"]
     got = call(client.get_parameters(names))
     emit(event="get", values={n: plain(v) for n, v in zip(names, got.values)})
+    # What `ros2 param dump` asks for: every value in one reply, many datagrams long.
+    everything = call(client.get_parameters(sorted(listed.result.names)))
+    emit(event="get_all", values=dict(zip(sorted(listed.result.names),
+                                          (plain(v) for v in everything.values))))
     for name, value in json.loads(args.sets):
         result = call(client.set_parameters([Parameter(name, value=value)]))
         r = result.results[0]
