@@ -18,6 +18,8 @@
 //!   seed the fibers, which grow into connected pixels `faint_grow_sigmas` deviations darker.
 //!   Otherwise Otsu's mask is used as the paper does.
 
+use std::borrow::Cow;
+
 use crate::detector::components::Components;
 use crate::detector::fill_holes::fill_holes;
 use crate::detector::graph::hysteresis::grow;
@@ -72,26 +74,25 @@ pub struct GraphSegmentation {
 pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegmentation {
     let params = &config.graph;
     let (corrected_image, unevenness, corrected) = if config.median_window > 1 {
-        (background_corrected(image, config).into_owned(), 0.0, true)
+        (background_corrected(image, config), 0.0, true)
     } else if params.auto_background {
         let grid = CoarseBackground::estimate(image);
         let unevenness = grid.unevenness();
         if unevenness > params.uneven_lighting_threshold {
-            (grid.flatten(image), unevenness, true)
+            (Cow::Owned(grid.flatten(image)), unevenness, true)
         } else {
-            (image.clone(), unevenness, false)
+            (Cow::Borrowed(image), unevenness, false)
         }
     } else {
-        (image.clone(), 0.0, false)
+        (Cow::Borrowed(image), 0.0, false)
     };
     let input = &corrected_image;
     let otsu = threshold(input, config.polarity);
-    let unit = input.to_unit_f32();
-    let noise = NoiseLevel::of(&unit);
+    let noise = NoiseLevel::of_image(input);
     let otsu_gap = (f64::from(noise.median) - otsu.level).abs();
     let faint = otsu_gap < params.faint_separation_sigmas * f64::from(noise.sigma);
     let (mask, polarity) = if faint {
-        faint_fibers(&unit, input.width(), input.height(), config)
+        faint_fibers(&input.to_unit_f32(), input.width(), input.height(), config)
     } else {
         (otsu.fibers, otsu.polarity)
     };
@@ -121,9 +122,65 @@ struct NoiseLevel {
 
 impl NoiseLevel {
     fn of(values: &[f32]) -> NoiseLevel {
-        // Every few pixels are plenty for two order statistics and keep this cheap.
-        let step = (values.len() / 200_000).max(1);
-        let mut sample: Vec<f32> = values.iter().step_by(step).copied().collect();
+        let sample = values.iter().step_by(sample_step(values.len())).copied();
+        NoiseLevel::of_sample(sample.collect())
+    }
+
+    /// [`NoiseLevel::of`] the image's unit intensities, scaling only the pixels sampled.
+    fn of_image(image: &GrayImage) -> NoiseLevel {
+        let step = sample_step(image.width() * image.height());
+        let sample = match image {
+            GrayImage::U8 { pixels, .. } => {
+                let mut counts = [0usize; 256];
+                for &p in pixels.iter().step_by(step) {
+                    counts[usize::from(p)] += 1;
+                }
+                return NoiseLevel::of_counts(&counts);
+            }
+            GrayImage::U16 { pixels, .. } => pixels
+                .iter()
+                .step_by(step)
+                .map(|&p| p as f32 / 65535.0)
+                .collect(),
+        };
+        NoiseLevel::of_sample(sample)
+    }
+
+    /// [`NoiseLevel::of_sample`] of 8-bit samples given by their counts: the same order
+    /// statistics of the same unit values, from 256 distinct values instead of every sample.
+    fn of_counts(counts: &[usize; 256]) -> NoiseLevel {
+        let unit = |value: usize| value as f32 / 255.0;
+        let total: usize = counts.iter().sum();
+        if total == 0 {
+            return NoiseLevel::of_sample(Vec::new());
+        }
+        let mid = total / 2;
+        let value_at_rank = |sorted: &mut dyn Iterator<Item = (f32, usize)>| {
+            let mut below = 0;
+            for (value, count) in sorted {
+                below += count;
+                if below > mid {
+                    return value;
+                }
+            }
+            0.0
+        };
+        let median = value_at_rank(&mut counts.iter().enumerate().map(|(v, &c)| (unit(v), c)));
+        let mut deviations: Vec<(f32, usize)> = counts
+            .iter()
+            .enumerate()
+            .filter(|&(_, &c)| c > 0)
+            .map(|(v, &c)| ((unit(v) - median).abs(), c))
+            .collect();
+        deviations.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mad = value_at_rank(&mut deviations.into_iter());
+        NoiseLevel {
+            median,
+            sigma: 1.4826 * mad,
+        }
+    }
+
+    fn of_sample(mut sample: Vec<f32>) -> NoiseLevel {
         if sample.is_empty() {
             return NoiseLevel {
                 median: 0.0,
@@ -141,6 +198,12 @@ impl NoiseLevel {
             sigma: 1.4826 * mad,
         }
     }
+}
+
+/// Every how many pixels the noise level is sampled: a few hundred thousand samples are plenty
+/// for two order statistics and keep it cheap.
+fn sample_step(pixels: usize) -> usize {
+    (pixels / 200_000).max(1)
 }
 
 /// Faint fibers by hysteresis on the smoothed image, and their polarity.
@@ -223,27 +286,23 @@ struct CoarseBackground {
 
 impl CoarseBackground {
     fn estimate(image: &GrayImage) -> CoarseBackground {
-        let (w, h) = (image.width(), image.height());
-        let unit = image.to_unit_f32();
-        let columns = w.div_ceil(BLOCK).max(1);
-        let rows = h.div_ceil(BLOCK).max(1);
-        let mut block_medians = vec![0.0f32; columns * rows];
-        let mut block = Vec::with_capacity(BLOCK * BLOCK);
-        for by in 0..rows {
-            for bx in 0..columns {
-                block.clear();
-                for y in by * BLOCK..((by + 1) * BLOCK).min(h) {
-                    block.extend_from_slice(
-                        &unit[y * w + bx * BLOCK..y * w + ((bx + 1) * BLOCK).min(w)],
-                    );
-                }
-                if !block.is_empty() {
-                    let mid = block.len() / 2;
-                    block_medians[by * columns + bx] =
-                        *block.select_nth_unstable_by(mid, f32::total_cmp).1;
-                }
-            }
-        }
+        // Block medians of the raw samples: unit scaling is monotone and one-to-one, so the
+        // median sample scaled is the median of the scaled block, without a float copy of
+        // the whole frame or float comparisons.
+        let block_medians = match image {
+            GrayImage::U8 {
+                width,
+                height,
+                pixels,
+            } => block_medians_u8(pixels, *width, *height),
+            GrayImage::U16 {
+                width,
+                height,
+                pixels,
+            } => block_medians(pixels, *width, *height, 65535.0),
+        };
+        let columns = image.width().div_ceil(BLOCK).max(1);
+        let rows = image.height().div_ceil(BLOCK).max(1);
         let half = GRID_WINDOW as isize / 2;
         let mut values = vec![0.0f32; columns * rows];
         let mut window = Vec::with_capacity(GRID_WINDOW * GRID_WINDOW);
@@ -319,6 +378,72 @@ impl CoarseBackground {
     }
 }
 
+/// The median of every [`BLOCK`]x[`BLOCK`] block (the upper middle of an even count, as a
+/// selection at `len / 2` gives it), scaled to unit intensity by `1 / full_scale`.
+fn block_medians<T: Copy + Ord + Into<f32>>(
+    pixels: &[T],
+    width: usize,
+    height: usize,
+    full_scale: f32,
+) -> Vec<f32> {
+    let columns = width.div_ceil(BLOCK).max(1);
+    let rows = height.div_ceil(BLOCK).max(1);
+    let mut medians = vec![0.0f32; columns * rows];
+    let mut block = Vec::with_capacity(BLOCK * BLOCK);
+    for by in 0..rows {
+        for bx in 0..columns {
+            block.clear();
+            for y in by * BLOCK..((by + 1) * BLOCK).min(height) {
+                block.extend_from_slice(
+                    &pixels[y * width + bx * BLOCK..y * width + ((bx + 1) * BLOCK).min(width)],
+                );
+            }
+            if !block.is_empty() {
+                let mid = block.len() / 2;
+                let median: f32 = (*block.select_nth_unstable(mid).1).into();
+                medians[by * columns + bx] = median / full_scale;
+            }
+        }
+    }
+    medians
+}
+
+/// [`block_medians`] for 8-bit samples by counting, several times faster than selection on
+/// blocks of 256 samples.
+fn block_medians_u8(pixels: &[u8], width: usize, height: usize) -> Vec<f32> {
+    let columns = width.div_ceil(BLOCK).max(1);
+    let rows = height.div_ceil(BLOCK).max(1);
+    let mut medians = vec![0.0f32; columns * rows];
+    for by in 0..rows {
+        for bx in 0..columns {
+            let mut counts = [0u16; 256];
+            let mut len = 0;
+            for y in by * BLOCK..((by + 1) * BLOCK).min(height) {
+                let row =
+                    &pixels[y * width + bx * BLOCK..y * width + ((bx + 1) * BLOCK).min(width)];
+                for &p in row {
+                    counts[usize::from(p)] += 1;
+                }
+                len += row.len();
+            }
+            if len == 0 {
+                continue;
+            }
+            // The sample of rank len / 2 (0-based), as the selection in `block_medians`.
+            let mid = len / 2;
+            let mut below = 0;
+            for (value, &count) in counts.iter().enumerate() {
+                below += usize::from(count);
+                if below > mid {
+                    medians[by * columns + bx] = value as f32 / 255.0;
+                    break;
+                }
+            }
+        }
+    }
+    medians
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -368,6 +493,44 @@ mod tests {
         // Uncorrected, the dim side is taken with the bar (or the bar is lost in it).
         let whole_bar = s.segmentation.info().len() == 1 && s.segmentation.mask.count() == 240 * 8;
         assert!(!whole_bar);
+    }
+
+    #[test]
+    fn counted_block_medians_equal_selected_ones() {
+        let mut state = 99u32;
+        for (w, h) in [(50, 37), (16, 16), (1, 40), (33, 1)] {
+            let pixels: Vec<u8> = (0..w * h)
+                .map(|_| {
+                    state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                    (state >> 20) as u8
+                })
+                .collect();
+            assert_eq!(
+                block_medians_u8(&pixels, w, h),
+                block_medians(&pixels, w, h, 255.0),
+                "{w}x{h}"
+            );
+        }
+    }
+
+    #[test]
+    fn counted_noise_level_equals_the_sampled_one() {
+        let mut state = 7u32;
+        for spread in [1u32, 5, 40, 256] {
+            let pixels: Vec<u8> = (0..10_001)
+                .map(|_| {
+                    state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                    (100 + (state >> 16) % spread).min(255) as u8
+                })
+                .collect();
+            let image = GrayImage::from_u8(pixels.len(), 1, pixels.clone()).unwrap();
+            let unit: Vec<f32> = pixels.iter().map(|&p| p as f32 / 255.0).collect();
+            assert_eq!(
+                NoiseLevel::of_image(&image),
+                NoiseLevel::of(&unit),
+                "{spread}"
+            );
+        }
     }
 
     #[test]
