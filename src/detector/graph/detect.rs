@@ -57,7 +57,7 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
         let mut mask = segmentation.mask.clone();
         if bridge_cracks(&mut mask, &skeleton, &segmentation.components.labels) > 0 {
             let components =
-                Components::label(&fill_holes(&mask)).filter(config.min_object_pixels, 0.0);
+                Components::label(&fill_holes(&mask)).into_filtered(config.min_object_pixels, 0.0);
             segmentation.mask = components.mask();
             segmentation.components = components;
             skeleton = thin(&segmentation.mask);
@@ -68,6 +68,9 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
     let min_length_px = config.graph.shortest_fiber_px(config.meters_per_pixel);
     let mut fibers = Vec::new();
     for (k, info) in components.info.iter().enumerate() {
+        if longest_possible_centreline(info) < min_length_px {
+            continue;
+        }
         let label = k as u32 + 1;
         let is_label = |x: usize, y: usize| components.labels[y * components.width + x] == label;
         let component = crop_where(&segmentation.mask, &info.bbox, is_label);
@@ -105,6 +108,15 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
         fibers_dark: segmentation.polarity == Polarity::Dark,
         fibers,
     }
+}
+
+/// An upper bound of the contour length of any fiber found in a component, px: a centreline of
+/// skeleton pixels (at most the component's, each step at most sqrt 2 long) and a tip
+/// extension at each end that stays inside the bounding box. Components below the minimum
+/// length by this bound (specks of noise, fines) are skipped without analysis.
+fn longest_possible_centreline(info: &crate::detector::components::ComponentInfo) -> f64 {
+    let diagonal = (info.bbox.width as f64).hypot(info.bbox.height as f64);
+    std::f64::consts::SQRT_2 * info.pixel_count as f64 + 2.0 * (diagonal + 1.0)
 }
 
 /// Whether a found object is long and slender enough to be a fiber rather than a fine, a piece

@@ -113,8 +113,8 @@ pub fn segment_hysteresis(
     };
     let grown = grow(&strong.fibers, &weak);
     let filled = fill_holes(&grown);
-    let components =
-        Components::label(&filled).filter(config.min_object_pixels, config.min_major_axis_ratio);
+    let components = Components::label(&filled)
+        .into_filtered(config.min_object_pixels, config.min_major_axis_ratio);
     Segmentation {
         mask: components.mask(),
         components,

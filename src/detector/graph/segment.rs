@@ -97,7 +97,7 @@ pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegment
         (otsu.fibers, otsu.polarity)
     };
     let filled = fill_holes(&mask);
-    let components = Components::label(&filled).filter(config.min_object_pixels, 0.0);
+    let components = Components::label(&filled).into_filtered(config.min_object_pixels, 0.0);
     GraphSegmentation {
         segmentation: Segmentation {
             mask: components.mask(),
