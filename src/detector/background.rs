@@ -6,7 +6,9 @@
 //! image column holds that column's window rows, the kernel histogram slides
 //! along a row by adding one column histogram and removing another, and both
 //! are split into coarse and fine levels so that only the coarse level is
-//! updated for every pixel.
+//! updated for every pixel. On x86-64, 8-bit images with windows up to 255 take a variant
+//! with cumulative histograms that finds most medians without a search (`median_u8`); both
+//! give the same result.
 //!
 //! # Window geometry
 //! A window of side `n` covers, around pixel `(x, y)`, the columns
@@ -37,6 +39,9 @@ use std::ops::{Add, Sub};
 
 use super::GrayImage;
 
+#[cfg(target_arch = "x86_64")]
+mod median_u8;
+
 /// Median-filters `image` with a `window x window` square; see the module
 /// documentation for the window's centre, borders and 16-bit precision.
 ///
@@ -61,10 +66,7 @@ pub fn median_filter(image: &GrayImage, window: usize) -> GrayImage {
             pixels,
         } => {
             let mut out = vec![0u8; pixels.len()];
-            sliding_median::<16, 16, u8>(pixels, *width, *height, window, |i, lower, upper| {
-                // Both are bin indices, which are the 8-bit values themselves.
-                out[i] = ((u32::from(lower) + u32::from(upper)).div_ceil(2)) as u8;
-            });
+            median_filter_u8(pixels, *width, *height, window, &mut out);
             GrayImage::U8 {
                 width: *width,
                 height: *height,
@@ -90,6 +92,29 @@ pub fn median_filter(image: &GrayImage, window: usize) -> GrayImage {
             }
         }
     }
+}
+
+/// The 8-bit median into `out`: the specialised filter where it is built, else the generic one.
+fn median_filter_u8(pixels: &[u8], width: usize, height: usize, window: usize, out: &mut [u8]) {
+    #[cfg(target_arch = "x86_64")]
+    if window <= U16_COUNT_WINDOW {
+        median_u8::median_filter_u8(pixels, width, height, window, out);
+        return;
+    }
+    generic_median_filter_u8(pixels, width, height, window, out);
+}
+
+fn generic_median_filter_u8(
+    pixels: &[u8],
+    width: usize,
+    height: usize,
+    window: usize,
+    out: &mut [u8],
+) {
+    sliding_median::<16, 16, u8>(pixels, width, height, window, |i, lower, upper| {
+        // Both are bin indices, which are the 8-bit values themselves.
+        out[i] = ((u32::from(lower) + u32::from(upper)).div_ceil(2)) as u8;
+    });
 }
 
 /// Divides `image` by its `background` estimate and scales the quotient by
@@ -275,82 +300,9 @@ impl Quantiser16 {
 }
 
 /// A kernel histogram count: `u16` while a window's samples fit, else `u32`.
-trait Count: Copy + Default + Add<Output = Self> + Sub<Output = Self> + Into<u64> {
-    /// [`find_bin`], or a faster search giving the same answer.
-    #[inline(always)]
-    fn rank_bin<const N: usize>(
-        counts: &[Self; N],
-        rank: u64,
-        total: u64,
-        from_top: bool,
-    ) -> (usize, u64) {
-        find_bin(counts, rank, total, from_top)
-    }
-}
-impl Count for u16 {
-    #[inline(always)]
-    fn rank_bin<const N: usize>(
-        counts: &[u16; N],
-        rank: u64,
-        total: u64,
-        from_top: bool,
-    ) -> (usize, u64) {
-        #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
-        if let Ok(sixteen) = <&[u16; 16]>::try_from(&counts[..]) {
-            return rank_bin_16(sixteen, rank);
-        }
-        find_bin(counts, rank, total, from_top)
-    }
-}
+trait Count: Copy + Default + Add<Output = Self> + Sub<Output = Self> + Into<u64> {}
+impl Count for u16 {}
 impl Count for u32 {}
-
-/// [`find_bin`] for 16 bins of 16-bit counts, with SSE2 (part of every x86-64 CPU) and no
-/// data-dependent branch: the running sums of all 16 bins at once, compared with `rank`; the
-/// bin is the number of running sums not above it. The scalar walk stops at a bin that moves
-/// from pixel to pixel, a branch the processor keeps guessing wrong.
-///
-/// `rank` is below the total of `counts`, which fits in 16 bits (kernel counts are `u16`).
-#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
-#[inline(always)]
-fn rank_bin_16(counts: &[u16; 16], rank: u64) -> (usize, u64) {
-    use std::arch::x86_64::{
-        __m128i, _mm_add_epi16, _mm_cmpeq_epi16, _mm_loadu_si128, _mm_movemask_epi8,
-        _mm_set1_epi16, _mm_setzero_si128, _mm_shufflehi_epi16, _mm_slli_si128, _mm_storeu_si128,
-        _mm_subs_epu16, _mm_unpackhi_epi64,
-    };
-    let mut sums = [0u16; 16];
-    // SAFETY: SSE2 is enabled for this build (the cfg above; every x86-64 CPU has it). The
-    // loads read and the stores write exactly the 32 bytes of a `[u16; 16]`, in the unaligned
-    // forms.
-    let mask = unsafe {
-        let running_sums = |x: __m128i| {
-            let x = _mm_add_epi16(x, _mm_slli_si128::<2>(x));
-            let x = _mm_add_epi16(x, _mm_slli_si128::<4>(x));
-            _mm_add_epi16(x, _mm_slli_si128::<8>(x))
-        };
-        let low = running_sums(_mm_loadu_si128(counts.as_ptr().cast::<__m128i>()));
-        let high = running_sums(_mm_loadu_si128(counts.as_ptr().add(8).cast::<__m128i>()));
-        // Every lane of the upper half also takes the sum of the lower eight bins.
-        let low_total = _mm_shufflehi_epi16::<0xFF>(low);
-        let high = _mm_add_epi16(high, _mm_unpackhi_epi64(low_total, low_total));
-        _mm_storeu_si128(sums.as_mut_ptr().cast::<__m128i>(), low);
-        _mm_storeu_si128(sums.as_mut_ptr().add(8).cast::<__m128i>(), high);
-        let rank16 = _mm_set1_epi16(rank as u16 as i16);
-        let zero = _mm_setzero_si128();
-        // A running sum is at most `rank` exactly where the saturating `sum - rank` is zero.
-        let not_above = |x: __m128i| _mm_cmpeq_epi16(_mm_subs_epu16(x, rank16), zero);
-        (_mm_movemask_epi8(not_above(low)) as u32)
-            | ((_mm_movemask_epi8(not_above(high)) as u32) << 16)
-    };
-    // The sums only grow, so the lanes not above `rank` come first; two mask bits per lane.
-    let bin = ((!mask).trailing_zeros() / 2) as usize;
-    let below = if bin == 0 {
-        0
-    } else {
-        u64::from(sums[bin - 1])
-    };
-    (bin, below)
-}
 
 /// A column histogram count (at most `window`): `u8` or `u16`. Narrow
 /// counts halve the column histograms, which every pixel updates.
@@ -529,7 +481,7 @@ impl<const COARSE: usize, const FINE: usize, K: Count> Kernel<COARSE, FINE, K> {
     {
         let total = ((geometry.before + geometry.after + 1) as u64).pow(2);
         let last_coarse = self.last_bin / FINE;
-        let (coarse, below) = K::rank_bin(&self.coarse, rank, total, last_coarse >= COARSE / 2);
+        let (coarse, below) = find_bin(&self.coarse, rank, total, last_coarse >= COARSE / 2);
         let columns = &col_fine[coarse * geometry.width..][..geometry.width];
         let segment = &mut self.fine[coarse];
         let valid_at = &mut self.fine_valid_at[coarse];
@@ -560,7 +512,7 @@ impl<const COARSE: usize, const FINE: usize, K: Count> Kernel<COARSE, FINE, K> {
             std::cmp::Ordering::Greater => true,
             std::cmp::Ordering::Equal => self.last_bin % FINE >= FINE / 2,
         };
-        let (fine, _) = K::rank_bin(segment, rank - below, self.coarse[coarse].into(), from_top);
+        let (fine, _) = find_bin(segment, rank - below, self.coarse[coarse].into(), from_top);
         self.last_bin = coarse * FINE + fine;
         self.last_bin as u16
     }
@@ -661,40 +613,6 @@ mod tests {
     }
 
     #[test]
-    fn vector_rank_search_equals_the_scalar_walk() {
-        let mut state = 0x0DDB_1A5E_5BAD_5EEDu64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
-        for case in 0..2000 {
-            let mut counts = [0u16; 16];
-            // Sparse and dense histograms, up to the 65025 samples of a 255 x 255 window.
-            let cap = [2u64, 30, 4000][case % 3];
-            for c in counts.iter_mut() {
-                if next() % 3 != 0 {
-                    *c = (next() % cap) as u16;
-                }
-            }
-            let total: u64 = counts.iter().map(|&c| u64::from(c)).sum();
-            if total == 0 {
-                continue;
-            }
-            for rank in [0, total / 2, total - 1, next() % total] {
-                let scalar = find_bin(&counts, rank, total, false);
-                assert_eq!(scalar, find_bin(&counts, rank, total, true));
-                assert_eq!(
-                    u16::rank_bin(&counts, rank, total, false),
-                    scalar,
-                    "{counts:?} {rank}"
-                );
-            }
-        }
-    }
-
-    #[test]
     fn table_division_equals_the_floating_point_formula() {
         let mut state = 0x1234_5678_9ABC_DEF1u64;
         let mut next = move || {
@@ -765,6 +683,53 @@ mod tests {
                 let want = brute_force(&pixels, width, height, window);
                 assert_eq!(got, want, "{width}x{height} window {window}");
             }
+        }
+    }
+
+    #[test]
+    fn medians_that_jump_between_coarse_bins_match_brute_force() {
+        // Full-range noise, and stripes of dark and bright columns, move the median across
+        // coarse bins from pixel to pixel, in both directions, and split the two middle samples
+        // of even windows between bins: the paths the common case skips.
+        let (width, height) = (37, 23);
+        let noise_pixels: Vec<u8> = noise(width * height, 11).map(|r| (r >> 24) as u8).collect();
+        let stripes: Vec<u8> = (0..width * height)
+            .map(|i| if (i % width) % 7 < 3 { 20 } else { 230 })
+            .zip(noise(width * height, 12))
+            .map(|(v, r)| v + (r >> 60) as u8)
+            .collect();
+        for pixels in [noise_pixels, stripes] {
+            let image = GrayImage::from_u8(width, height, pixels.clone()).unwrap();
+            for window in [2, 3, 4, 5, 6, 7, 10, 15, 16, 40, 75] {
+                let got = u8_pixels(&median_filter(&image, window));
+                let want = brute_force(&pixels, width, height, window);
+                assert_eq!(got, want, "window {window}");
+            }
+        }
+    }
+
+    #[test]
+    fn generic_8_bit_filter_matches_brute_force() {
+        // The filter other targets use for 8-bit images.
+        let (width, height) = (29, 19);
+        let pixels: Vec<u8> = noise(width * height, 13)
+            .map(|r| {
+                if r % 5 == 0 {
+                    (r >> 24) as u8
+                } else {
+                    90 + (r >> 40) as u8 % 50
+                }
+            })
+            .collect();
+        for window in [2, 3, 4, 9, 16, 51] {
+            let mut got = vec![0u8; pixels.len()];
+            generic_median_filter_u8(&pixels, width, height, window, &mut got);
+            let got: Vec<u32> = got.into_iter().map(u32::from).collect();
+            assert_eq!(
+                got,
+                brute_force(&pixels, width, height, window),
+                "window {window}"
+            );
         }
     }
 
