@@ -89,18 +89,24 @@ impl Columns {
         }
     }
 
-    /// In image column `x`, replaces the counted sample `leaving` by `entering`.
-    #[inline(always)]
-    fn replace(&mut self, x: usize, leaving: u8, entering: u8) {
-        let column = self.before + x;
-        let (lc, lf) = (usize::from(leaving >> 4), usize::from(leaving & 15));
-        let (ec, ef) = (usize::from(entering >> 4), usize::from(entering & 15));
-        let coarse = &mut self.coarse[column];
-        *coarse = bytes_add(bytes_sub(*coarse, &STEPS[lc + 1]), &STEPS[ec + 1]);
-        let fine = &mut self.fine[lc * self.len + column];
-        *fine = bytes_sub(*fine, &STEPS[lf]);
-        let fine = &mut self.fine[ec * self.len + column];
-        *fine = bytes_add(*fine, &STEPS[ef]);
+    /// Replaces the counted samples of one image row, `leaving`, by those of another,
+    /// `entering`.
+    fn replace_row(&mut self, leaving: &[u8], entering: &[u8]) {
+        let len = self.len;
+        let coarse = &mut self.coarse[self.before..][..self.width];
+        // Indexed by `c * len + x` for image column `x`.
+        let fine = &mut self.fine[self.before..];
+        for (x, ((coarse, &leaving), &entering)) in
+            coarse.iter_mut().zip(leaving).zip(entering).enumerate()
+        {
+            let (lc, lf) = (usize::from(leaving >> 4), usize::from(leaving & 15));
+            let (ec, ef) = (usize::from(entering >> 4), usize::from(entering & 15));
+            *coarse = bytes_add(bytes_sub(*coarse, &STEPS[lc + 1]), &STEPS[ec + 1]);
+            let leaving_fine = &mut fine[lc * len + x];
+            *leaving_fine = bytes_sub(*leaving_fine, &STEPS[lf]);
+            let entering_fine = &mut fine[ec * len + x];
+            *entering_fine = bytes_add(*entering_fine, &STEPS[ef]);
+        }
     }
 
     /// Counts a sample in image column `x`.
@@ -162,9 +168,7 @@ fn filter<const TWO_RANKS: bool>(
             let leaving = clamp_row(y as isize - 1 - before as isize);
             let entering = clamp_row((y + after) as isize);
             if leaving != entering {
-                for (x, (&l, &e)) in row(leaving).iter().zip(row(entering)).enumerate() {
-                    columns.replace(x, l, e);
-                }
+                columns.replace_row(row(leaving), row(entering));
                 columns.replicate_edges();
             }
         }
