@@ -198,7 +198,11 @@ fn filter<const TWO_RANKS: bool>(
             } else {
                 lower
             };
+            // Both ranks lie in the segment unless more than the lower rank's samples lie below
+            // it, or the upper rank lies beyond its last bin.
             if below > rank_lower || upper == BINS {
+                // Lane `c` of the coarse level counts the samples below bin `c`: the lanes not
+                // above the rank are those of bins 0 ..= the rank's bin.
                 let found = coarse.lanes_not_above(rank_lower) - 1;
                 if found != current {
                     cache[current] = segment;
