@@ -6,7 +6,7 @@
 //! breaks it up and shortens it; noise alone rarely makes a weak pixel connected to a seed.
 
 use crate::detector::components::Components;
-use crate::detector::fill_holes::fill_holes;
+use crate::detector::fill_holes::fill_holes_in;
 use crate::detector::segment::background_corrected;
 use crate::detector::segment::Segmentation;
 use crate::detector::threshold::threshold;
@@ -112,7 +112,7 @@ pub fn segment_hysteresis(
         data: darkness.iter().map(|&d| d > weak_level).collect(),
     };
     let grown = grow(&strong.fibers, &weak);
-    let filled = fill_holes(&grown);
+    let filled = fill_holes_in(grown);
     let components = Components::label(&filled)
         .into_filtered(config.min_object_pixels, config.min_major_axis_ratio);
     Segmentation {

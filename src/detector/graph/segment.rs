@@ -21,7 +21,7 @@
 use std::borrow::Cow;
 
 use crate::detector::components::Components;
-use crate::detector::fill_holes::fill_holes;
+use crate::detector::fill_holes::fill_holes_in;
 use crate::detector::graph::hysteresis::grow;
 use crate::detector::segment::{background_corrected, Segmentation};
 use crate::detector::threshold::threshold;
@@ -96,11 +96,19 @@ pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegment
     } else {
         (otsu.fibers, otsu.polarity)
     };
-    let filled = fill_holes(&mask);
-    let components = Components::label(&filled).into_filtered(config.min_object_pixels, 0.0);
+    let filled = fill_holes_in(mask);
+    let labelled = Components::label(&filled);
+    let found = labelled.info.len();
+    let components = labelled.into_filtered(config.min_object_pixels, 0.0);
+    // Every foreground pixel is labelled, so with nothing dropped the mask is `filled` itself.
+    let mask = if components.info.len() == found {
+        filled
+    } else {
+        components.mask()
+    };
     GraphSegmentation {
         segmentation: Segmentation {
-            mask: components.mask(),
+            mask,
             components,
             threshold: otsu.level,
             polarity,
