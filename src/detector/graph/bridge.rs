@@ -51,25 +51,9 @@ struct End {
 /// assert_eq!(Components::label(&mask).info.len(), 2);
 /// ```
 pub fn bridge_cracks(mask: &mut Mask, skeleton: &Mask, labels: &[u32]) -> usize {
-    let bridges = find_bridges(mask, skeleton, labels);
-    draw_bridges(mask, &bridges);
-    bridges.len()
-}
-
-/// A bar to draw between two skeleton ends: its end points and half-width.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Bridge {
-    pub from: [f64; 2],
-    pub to: [f64; 2],
-    pub radius: f64,
-}
-
-/// The bridges [`bridge_cracks`] draws, without drawing them: a caller can leave `mask` as it
-/// is (and uncopied) when there are none.
-pub fn find_bridges(mask: &Mask, skeleton: &Mask, labels: &[u32]) -> Vec<Bridge> {
     let ends = skeleton_ends(mask, skeleton, labels);
     if ends.len() > MAX_ENDS {
-        return Vec::new();
+        return 0;
     }
     let cos_max = MAX_ANGLE_DEG.to_radians().cos();
     let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
@@ -94,27 +78,18 @@ pub fn find_bridges(mask: &Mask, skeleton: &Mask, labels: &[u32]) -> Vec<Bridge>
     }
     pairs.sort_by(|p, q| p.0.total_cmp(&q.0).then(p.1.cmp(&q.1)).then(p.2.cmp(&q.2)));
     let mut used = vec![false; ends.len()];
-    let mut bridges = Vec::new();
+    let mut bridges = 0;
     for (_, i, j) in pairs {
         if used[i] || used[j] {
             continue;
         }
         used[i] = true;
         used[j] = true;
-        bridges.push(Bridge {
-            from: ends[i].at,
-            to: ends[j].at,
-            radius: 0.5 * ends[i].width.min(ends[j].width),
-        });
+        let radius = 0.5 * ends[i].width.min(ends[j].width);
+        draw_bar(mask, ends[i].at, ends[j].at, radius);
+        bridges += 1;
     }
     bridges
-}
-
-/// Draws the bars of [`find_bridges`] into `mask`.
-pub fn draw_bridges(mask: &mut Mask, bridges: &[Bridge]) {
-    for bridge in bridges {
-        draw_bar(mask, bridge.from, bridge.to, bridge.radius);
-    }
 }
 
 /// Every skeleton pixel with exactly one skeleton neighbour, with its outward direction (from
@@ -133,22 +108,10 @@ fn skeleton_ends(mask: &Mask, skeleton: &Mask, labels: &[u32]) -> Vec<End> {
         }
         out
     };
-    let neighbour_count = |x: usize, y: usize| -> usize {
-        let mut count = 0;
-        for ny in y.saturating_sub(1)..=(y + 1).min(h - 1) {
-            let row = &skeleton.data[ny * w..(ny + 1) * w];
-            count += row[x.saturating_sub(1)..=(x + 1).min(w - 1)]
-                .iter()
-                .filter(|&&on| on)
-                .count();
-        }
-        count - 1
-    };
     let mut ends = Vec::new();
     for y in 0..h {
-        let row = &skeleton.data[y * w..(y + 1) * w];
-        for x in (0..w).filter(|&x| row[x]) {
-            if neighbour_count(x, y) != 1 {
+        for x in 0..w {
+            if !skeleton.get(x, y) || neighbours(x, y).len() != 1 {
                 continue;
             }
             // Walk inward along the chain of pixels with two neighbours.

@@ -2,11 +2,11 @@
 //! skeleton-graph analysis of every kept component; beyond the paper (issue 6, "Ends" and the
 //! sections after it). Selected by `method: graph`.
 
-use super::bridge::{draw_bridges, find_bridges};
+use super::bridge::bridge_cracks;
 use super::segment::segment_graph;
 use super::{analyse_component, crop_where};
 use crate::detector::components::Components;
-use crate::detector::fill_holes::fill_holes_in;
+use crate::detector::fill_holes::fill_holes;
 use crate::detector::thinning::thin;
 use crate::detector::{Detection, DetectorConfig, Fiber, FiberFlag, GrayImage, Polarity};
 
@@ -54,16 +54,10 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
     let mut segmentation = segmentation;
     let mut skeleton = thin(&segmentation.mask);
     if config.graph.bridge_cracks {
-        let bridges = find_bridges(
-            &segmentation.mask,
-            &skeleton,
-            &segmentation.components.labels,
-        );
-        if !bridges.is_empty() {
-            let mut mask = segmentation.mask.clone();
-            draw_bridges(&mut mask, &bridges);
-            let components = Components::label(&fill_holes_in(mask))
-                .into_filtered(config.min_object_pixels, 0.0);
+        let mut mask = segmentation.mask.clone();
+        if bridge_cracks(&mut mask, &skeleton, &segmentation.components.labels) > 0 {
+            let components =
+                Components::label(&fill_holes(&mask)).into_filtered(config.min_object_pixels, 0.0);
             segmentation.mask = components.mask();
             segmentation.components = components;
             skeleton = thin(&segmentation.mask);
