@@ -200,20 +200,7 @@ fn raw_frame(png: &Path, encoding: &str, dir: &Path) -> PathBuf {
 
 /// What `fiber-ends detect --json` gives for the image: the ends of every fiber, pixels.
 fn reference_ends(png: &Path) -> Vec<Vec<[f64; 2]>> {
-    let cli = Command::new(env!("CARGO_BIN_EXE_fiber-ends"))
-        .args(["detect", "--json"])
-        .arg(png)
-        .output()
-        .unwrap();
-    assert!(
-        cli.status.success(),
-        "fiber-ends detect failed: {}",
-        String::from_utf8_lossy(&cli.stderr)
-    );
-    let json: Value = serde_json::from_slice(&cli.stdout).unwrap();
-    json["fibers"]
-        .as_array()
-        .unwrap()
+    reference_fibers(png, &[])
         .iter()
         .map(|f| {
             f["endpoints_px"]

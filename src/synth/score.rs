@@ -197,7 +197,7 @@ mod tests {
         }
     }
 
-    fn truth(fibers: Vec<FiberTruth>) -> ImageTruth {
+    pub(super) fn truth(fibers: Vec<FiberTruth>) -> ImageTruth {
         ImageTruth {
             scenario: "test".into(),
             seed: 0,
@@ -472,25 +472,13 @@ mod flag_tests {
 
     #[test]
     fn counts_entanglement_and_border_end_agreement() {
-        let truth = ImageTruth {
-            scenario: "test".into(),
-            seed: 0,
-            index: 0,
-            width: 400,
-            height: 300,
-            bit_depth: 8,
-            um_per_px: 3.0,
-            fibers_dark: true,
-            illumination_depth: 0.0,
-            fibers: vec![
-                // Isolated, cut by the left border.
-                truth_fiber([[0.0, 50.0], [150.0, 50.0]], [true, false], vec![]),
-                // A crossing pair.
-                truth_fiber([[200.0, 100.0], [380.0, 280.0]], [false, false], vec![2]),
-                truth_fiber([[200.0, 280.0], [380.0, 100.0]], [false, false], vec![1]),
-            ],
-            debris: Vec::new(),
-        };
+        let truth = super::tests::truth(vec![
+            // Isolated, cut by the left border.
+            truth_fiber([[0.0, 50.0], [150.0, 50.0]], [true, false], vec![]),
+            // A crossing pair.
+            truth_fiber([[200.0, 100.0], [380.0, 280.0]], [false, false], vec![2]),
+            truth_fiber([[200.0, 280.0], [380.0, 100.0]], [false, false], vec![1]),
+        ]);
         let fibers = vec![
             // Both ends found; the cut end marked, but the real end wrongly too; flagged entangled.
             detected(
