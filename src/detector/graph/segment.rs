@@ -394,59 +394,63 @@ fn block_medians<T: Copy + Ord + Into<f32>>(
     height: usize,
     full_scale: f32,
 ) -> Vec<f32> {
-    let columns = width.div_ceil(BLOCK).max(1);
-    let rows = height.div_ceil(BLOCK).max(1);
-    let mut medians = vec![0.0f32; columns * rows];
     let mut block = Vec::with_capacity(BLOCK * BLOCK);
-    for by in 0..rows {
-        for bx in 0..columns {
-            block.clear();
-            for y in by * BLOCK..((by + 1) * BLOCK).min(height) {
-                block.extend_from_slice(
-                    &pixels[y * width + bx * BLOCK..y * width + ((bx + 1) * BLOCK).min(width)],
-                );
-            }
-            if !block.is_empty() {
-                let mid = block.len() / 2;
-                let median: f32 = (*block.select_nth_unstable(mid).1).into();
-                medians[by * columns + bx] = median / full_scale;
-            }
+    for_each_block(pixels, width, height, |rows| {
+        block.clear();
+        for row in rows {
+            block.extend_from_slice(row);
         }
-    }
-    medians
+        let mid = block.len() / 2;
+        let median: f32 = (*block.select_nth_unstable(mid).1).into();
+        median / full_scale
+    })
 }
 
 /// [`block_medians`] for 8-bit samples by counting, several times faster than selection on
 /// blocks of 256 samples.
 fn block_medians_u8(pixels: &[u8], width: usize, height: usize) -> Vec<f32> {
+    for_each_block(pixels, width, height, |rows| {
+        let mut counts = [0u16; 256];
+        let mut len = 0;
+        for row in rows {
+            for &p in row {
+                counts[usize::from(p)] += 1;
+            }
+            len += row.len();
+        }
+        // The sample of rank len / 2 (0-based), as the selection in `block_medians`.
+        let mid = len / 2;
+        let mut below = 0;
+        for (value, &count) in counts.iter().enumerate() {
+            below += usize::from(count);
+            if below > mid {
+                return value as f32 / 255.0;
+            }
+        }
+        0.0
+    })
+}
+
+/// `median_of` the row slices of every [`BLOCK`]x[`BLOCK`] block (smaller at the right and
+/// bottom edges), row-major over the grid; 0 for the one block of an empty image.
+fn for_each_block<T>(
+    pixels: &[T],
+    width: usize,
+    height: usize,
+    mut median_of: impl FnMut(&mut dyn Iterator<Item = &[T]>) -> f32,
+) -> Vec<f32> {
     let columns = width.div_ceil(BLOCK).max(1);
     let rows = height.div_ceil(BLOCK).max(1);
     let mut medians = vec![0.0f32; columns * rows];
+    if width == 0 || height == 0 {
+        return medians;
+    }
     for by in 0..rows {
         for bx in 0..columns {
-            let mut counts = [0u16; 256];
-            let mut len = 0;
-            for y in by * BLOCK..((by + 1) * BLOCK).min(height) {
-                let row =
-                    &pixels[y * width + bx * BLOCK..y * width + ((bx + 1) * BLOCK).min(width)];
-                for &p in row {
-                    counts[usize::from(p)] += 1;
-                }
-                len += row.len();
-            }
-            if len == 0 {
-                continue;
-            }
-            // The sample of rank len / 2 (0-based), as the selection in `block_medians`.
-            let mid = len / 2;
-            let mut below = 0;
-            for (value, &count) in counts.iter().enumerate() {
-                below += usize::from(count);
-                if below > mid {
-                    medians[by * columns + bx] = value as f32 / 255.0;
-                    break;
-                }
-            }
+            let (x0, x1) = (bx * BLOCK, ((bx + 1) * BLOCK).min(width));
+            let mut block_rows =
+                (by * BLOCK..((by + 1) * BLOCK).min(height)).map(|y| &pixels[y * width..][x0..x1]);
+            medians[by * columns + bx] = median_of(&mut block_rows);
         }
     }
     medians
