@@ -112,6 +112,11 @@ pub fn end_tangent(centreline: &[[usize; 2]], fit_length: f64) -> Option<[f64; 2
     end_direction(centreline, fit_length).map(|(d, _)| d)
 }
 
+/// How many pixels outside the fiber's core (pixels whose eight neighbours are all in the mask)
+/// the end-face search may walk: enough for the rim of the body, too few to run out along a
+/// fibril tail.
+const MAX_THIN_RUN: u8 = 2;
+
 /// Marching step along the tangent, pixels; the crossing is then refined by bisection.
 const STEP: f64 = 0.25;
 
@@ -214,7 +219,8 @@ pub fn extend_tip(
 /// itself. A flat end face and a rounded one both average to their middle, so the end does not
 /// depend on the last few degrees of the tangent, which thinning bends towards a corner of the
 /// tip. Paths stay inside the component, so another part of a curled fiber lying close ahead is
-/// not taken for the tip. `None` when no edge pixel lies ahead.
+/// not taken for the tip, and they go at most two pixels outside the fiber's core, so a fibril
+/// tail growing out of the tip is not taken for it either. `None` when no edge pixel lies ahead.
 pub fn end_face_centre(
     component: &Mask,
     start: [usize; 2],
@@ -238,9 +244,23 @@ pub fn end_face_centre(
     let mut heap = std::collections::BinaryHeap::new();
     dist[local(start[0], start[1])] = 0.0;
     heap.push((std::cmp::Reverse(0u64), start));
+    // Pixels since the last core pixel on the way: the search spreads freely through the core and
+    // only `MAX_THIN_RUN` pixels into the thin rim, so it reaches the body's edge all round but
+    // not the far end of a fibril tail a pixel or two wide growing out of the tip.
+    let mut thin_run = vec![0u8; w * h];
+    let is_core = |x: usize, y: usize| {
+        (-1isize..=1).all(|dy| {
+            (-1isize..=1).all(|dx| component.get_padded(x as isize + dx, y as isize + dy))
+        })
+    };
+    let has_core = (y0..=y1).any(|y| (x0..=x1).any(|x| component.get(x, y) && is_core(x, y)));
     while let Some((std::cmp::Reverse(key), p)) = heap.pop() {
         let d = key as f64 / 1e6;
         if d > dist[local(p[0], p[1])] + 1e-9 || d > reach {
+            continue;
+        }
+        let run = thin_run[local(p[0], p[1])];
+        if has_core && run >= MAX_THIN_RUN && p != start {
             continue;
         }
         for dy in -1isize..=1 {
@@ -264,6 +284,11 @@ pub fn end_face_centre(
                 let nd = d + step;
                 if nd < dist[local(nx, ny)] {
                     dist[local(nx, ny)] = nd;
+                    thin_run[local(nx, ny)] = if is_core(nx, ny) {
+                        0
+                    } else {
+                        run.saturating_add(1)
+                    };
                     heap.push((std::cmp::Reverse((nd * 1e6) as u64), [nx, ny]));
                 }
             }
@@ -411,5 +436,23 @@ mod tests {
         let lone = extend_tip(&m, &[[2, 2]], 4.0, 5.0, 2.0);
         assert_eq!(lone.tip, [2.0, 2.0]);
         assert_eq!(lone.direction, [0.0, 0.0]);
+    }
+    #[test]
+    fn a_fibril_tail_out_of_the_tip_is_not_the_end() {
+        // A bar 7 px wide ending at x = 30.5, and a one-pixel fibril leaving its tip corner at
+        // 30 degrees for 10 px: the end is the middle of the bar's end face, not the fibril's tip.
+        let mut m = band(50, 30, [5.0, 12.0], [30.0, 12.0], 3.5);
+        for k in 0..12 {
+            let t = k as f64;
+            let (x, y) = (30.0 + t * 0.866, 9.0 - t * 0.5);
+            m.set(x.round() as usize, y.round() as usize, true);
+        }
+        let centreline: Vec<[usize; 2]> = (10..=27).rev().map(|x| [x, 12]).collect();
+        let end = extend_tip(&m, &centreline, 10.5, 14.0, 7.0);
+        assert!(
+            (end.tip[0] - 30.5).abs() < 1.0 && (end.tip[1] - 12.0).abs() < 1.0,
+            "tip {:?}",
+            end.tip
+        );
     }
 }
