@@ -133,7 +133,7 @@ fn first_above(cut: f64, max: u32) -> u32 {
 }
 
 /// `im2bw` when `light` is true, its complement otherwise.
-fn split_at_level(image: &GrayImage, level: f64, light: bool) -> Mask {
+pub fn split_at_level(image: &GrayImage, level: f64, light: bool) -> Mask {
     let (width, height) = (image.width(), image.height());
     let data = match image {
         GrayImage::U8 { pixels, .. } => {

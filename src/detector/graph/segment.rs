@@ -16,7 +16,11 @@
 //!   `faint_separation_sigmas` noise deviations, the image is smoothed (two 5x5 box passes)
 //!   and pixels `faint_seed_sigmas` deviations of the smoothed noise darker than the background
 //!   seed the fibers, which grow into connected pixels `faint_grow_sigmas` deviations darker.
-//!   Otherwise Otsu's mask is used as the paper does.
+//!   Otherwise Otsu's mask is used as the paper does, with two safeguards for bright specular
+//!   reflections, which the paper's images did not have: the fibers' side of the background is
+//!   the one with more pixels far ([`TAIL_SIGMAS`] deviations) from it, not the smaller side of
+//!   Otsu's split, and when Otsu splits the background from the reflections, its level is
+//!   taken again on the fibers' side of the background only.
 
 use std::borrow::Cow;
 
@@ -24,7 +28,9 @@ use crate::detector::components::Components;
 use crate::detector::fill_holes::fill_holes_in;
 use crate::detector::graph::hysteresis::grow;
 use crate::detector::segment::{background_corrected, Segmentation};
-use crate::detector::threshold::threshold;
+use crate::detector::threshold::{
+    histogram, otsu_level_from_histogram, split_at_level, threshold, Thresholded,
+};
 use crate::detector::{DetectorConfig, GrayImage, Mask, Polarity};
 
 /// Side of the blocks whose medians form the coarse background grid, px.
@@ -32,6 +38,10 @@ pub const BLOCK: usize = 16;
 /// Side of the median window over the grid, blocks (144 px at [`BLOCK`] 16: wider than any
 /// fiber at the cell's zooms, narrower than a droplet's gradient).
 pub const GRID_WINDOW: usize = 9;
+
+/// Deviations from the background beyond which a pixel surely belongs to an object, not to noise:
+/// the side of the background with more of them is the fibers' side.
+pub const TAIL_SIGMAS: f32 = 6.0;
 
 /// What [`segment_graph`] decided, with the segmentation.
 #[derive(Clone, Debug, PartialEq)]
@@ -87,8 +97,8 @@ pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegment
         (Cow::Borrowed(image), 0.0, false)
     };
     let input = &corrected_image;
-    let otsu = threshold(input, config.polarity);
     let noise = NoiseLevel::of_image(input);
+    let otsu = fiber_side_threshold(input, config.polarity, noise);
     let otsu_gap = (f64::from(noise.median) - otsu.level).abs();
     let faint = otsu_gap < params.faint_separation_sigmas * f64::from(noise.sigma);
     let (mask, polarity) = if faint {
@@ -212,6 +222,51 @@ impl NoiseLevel {
 /// for two order statistics and keep it cheap.
 fn sample_step(pixels: usize) -> usize {
     (pixels / 200_000).max(1)
+}
+
+/// Otsu's threshold on the fibers' side of the background (see the module documentation).
+fn fiber_side_threshold(image: &GrayImage, setting: Polarity, noise: NoiseLevel) -> Thresholded {
+    let mut counts = histogram(image);
+    let bins = counts.len();
+    let median_bin = ((noise.median * 255.0).round() as usize).min(bins - 1);
+    let tail_bins = ((TAIL_SIGMAS * noise.sigma * 255.0).ceil() as usize).max(1);
+    let polarity = match setting {
+        Polarity::Auto => {
+            let darker: u64 = counts[..median_bin.saturating_sub(tail_bins)].iter().sum();
+            let lighter: u64 = counts[(median_bin + tail_bins + 1).min(bins)..]
+                .iter()
+                .sum();
+            match darker.cmp(&lighter) {
+                std::cmp::Ordering::Greater => Polarity::Dark,
+                std::cmp::Ordering::Less => Polarity::Light,
+                // No object pixels either way (a faint image): the paper's minority rule.
+                std::cmp::Ordering::Equal => return threshold(image, setting),
+            }
+        }
+        forced => forced,
+    };
+    let light = polarity == Polarity::Light;
+    let mut level = otsu_level_from_histogram(&counts);
+    let median = f64::from(noise.median);
+    if (light && level <= median) || (!light && level >= median) {
+        // Otsu split the background from objects on the other side (reflections in a droplet):
+        // fold that side into the background's bin and split again.
+        let folded: u64 = if light {
+            counts[..median_bin].iter_mut().map(std::mem::take).sum()
+        } else {
+            counts[median_bin + 1..]
+                .iter_mut()
+                .map(std::mem::take)
+                .sum()
+        };
+        counts[median_bin] += folded;
+        level = otsu_level_from_histogram(&counts);
+    }
+    Thresholded {
+        fibers: split_at_level(image, level, light),
+        level,
+        polarity,
+    }
 }
 
 /// Faint fibers by hysteresis on the smoothed image, and their polarity.
@@ -494,6 +549,42 @@ mod tests {
         let bar = &s.segmentation.info()[0];
         assert_eq!((bar.bbox.x, bar.bbox.width), (40, 240));
         assert_eq!((bar.bbox.y, bar.bbox.height), (96, 8));
+    }
+
+    #[test]
+    fn bright_reflections_do_not_make_the_fibers_light() {
+        // A dark bar (240x8 px, 40 levels) and two saturated specular spots (radius 14, 1230 px
+        // together, 75 levels) on a noisy background: Otsu splits the background from the
+        // spots, and the smaller side of that split is the spots.
+        let (w, h) = (320, 200);
+        let mut state = 7u32;
+        let pixels = (0..w * h)
+            .map(|i| {
+                state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                let noise = f64::from((state >> 16) % 5) - 2.0;
+                let (x, y) = (i % w, i / w);
+                let spot =
+                    |cx: f64, cy: f64| (x as f64 - cx).powi(2) + (y as f64 - cy).powi(2) <= 196.0;
+                let bar = (40..280).contains(&x) && (96..104).contains(&y);
+                let value = if spot(60.0, 40.0) || spot(250.0, 160.0) {
+                    255.0
+                } else if bar {
+                    140.0
+                } else {
+                    180.0
+                };
+                (value + noise).clamp(0.0, 255.0) as u8
+            })
+            .collect();
+        let image = GrayImage::from_u8(w, h, pixels).unwrap();
+        let s = segment_graph(&image, &DetectorConfig::default());
+        assert_eq!(s.segmentation.polarity, Polarity::Dark);
+        assert_eq!(s.segmentation.info().len(), 1);
+        let bar = &s.segmentation.info()[0];
+        assert_eq!((bar.bbox.x, bar.bbox.width), (40, 240));
+        assert_eq!((bar.bbox.y, bar.bbox.height), (96, 8));
+        // Otsu alone takes the spots.
+        assert_eq!(threshold(&image, Polarity::Auto).polarity, Polarity::Light);
     }
 
     #[test]
