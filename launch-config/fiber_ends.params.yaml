@@ -37,6 +37,8 @@
         strand_min_widths: 2.5
         # End branches thinner than this fraction of the median width are fibrils.
         fibril_width_ratio: 0.6
+        # Fibril end branches shorter than this many widths are pruned.
+        fibril_max_widths: 8.0
         # Junctions closer than this many junction widths are one crossing.
         junction_merge_widths: 2.0
         # Area above this multiple of width x (length + width): more than one fiber.

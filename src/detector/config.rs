@@ -61,9 +61,13 @@ pub struct GraphParams {
     /// widths long (shorter ones are tails). Default `2.5`.
     pub strand_min_widths: f64,
     /// An end branch whose mean width is under this fraction of the component's median width is
-    /// a fibril, not a fiber: it is pruned when shorter than `tip_fork_max_widths` widths, and
+    /// a fibril, not a fiber: it is pruned when shorter than `fibril_max_widths` widths, and
     /// never counts as a strand of an entanglement. Default `0.6`.
     pub fibril_width_ratio: f64,
+    /// Fibril end branches (see `fibril_width_ratio`) shorter than this many fiber widths are
+    /// pruned; longer thin branches are kept as thin fibers. Default `8` (fibril bundles out of a
+    /// tip reach a few widths).
+    pub fibril_max_widths: f64,
     /// Junctions joined by a branch shorter than this many junction widths are one crossing
     /// (thinning splits an X into two junctions a bridge apart). Default `2.0`.
     pub junction_merge_widths: f64,
@@ -149,6 +153,7 @@ impl Default for GraphParams {
             max_tip_extension_widths: 1.5,
             strand_min_widths: 2.5,
             fibril_width_ratio: 0.6,
+            fibril_max_widths: 8.0,
             junction_merge_widths: 2.0,
             max_area_ratio: 2.0,
             crossing_max_turn_deg: 35.0,
@@ -235,6 +240,7 @@ impl GraphParams {
             ),
             ("graph.strand_min_widths", self.strand_min_widths),
             ("graph.fibril_width_ratio", self.fibril_width_ratio),
+            ("graph.fibril_max_widths", self.fibril_max_widths),
             ("graph.junction_merge_widths", self.junction_merge_widths),
             ("graph.grasp_offset_px", self.grasp_offset_px),
             ("graph.clearance_radius_px", self.clearance_radius_px),

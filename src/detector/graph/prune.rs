@@ -89,8 +89,9 @@ pub fn prune(skeleton: &Mask, distance: &DistanceMap, params: &GraphParams) -> P
     let mut removed_spurs = 0;
     loop {
         let graph = SkeletonGraph::build(&skeleton);
-        let mut doomed = tip_fork_tails(&graph, distance, params);
-        doomed.extend(fibril_tails(&graph, distance, params));
+        let fibrils = fibril_tails(&graph, distance, params);
+        let mut doomed = tip_fork_tails(&graph, distance, params, &fibrils);
+        doomed.extend(fibrils);
         doomed.sort_unstable();
         doomed.dedup();
         if doomed.is_empty() {
@@ -111,10 +112,13 @@ pub fn prune(skeleton: &Mask, distance: &DistanceMap, params: &GraphParams) -> P
 }
 
 /// The tails of every tip fork (see [`prune`]).
+/// `fibrils` are the end branches [`fibril_tails`] found too thin to be the fiber: the fiber's
+/// own end is chosen among the other prongs of a fork when there are any.
 fn tip_fork_tails(
     graph: &SkeletonGraph,
     distance: &DistanceMap,
     params: &GraphParams,
+    fibrils: &[usize],
 ) -> Vec<usize> {
     let mut tails = Vec::new();
     for (n, node) in graph.nodes.iter().enumerate() {
@@ -151,8 +155,14 @@ fn tip_fork_tails(
             super::entangle::port_direction(graph, (b, at_start), jw, distance).0
         };
         let body_direction = leaving(body);
+        let thick: Vec<usize> = forks
+            .iter()
+            .copied()
+            .filter(|b| !fibrils.contains(b))
+            .collect();
+        let contenders = if thick.is_empty() { &forks } else { &thick };
         // Straightness of the continuation from the body into each fork branch.
-        let straightest = forks
+        let straightest = contenders
             .iter()
             .copied()
             .map(|b| {
@@ -174,7 +184,7 @@ fn tip_fork_tails(
 /// stub and the tail. The spur rule would take the stub (it is shorter than a width) and keep the
 /// tail, which then passes for the fiber's end. A tail is recognised by its width instead: past
 /// the junction's own radius, its median width is under `fibril_width_ratio` of the component's
-/// median width. Only branches shorter than `tip_fork_max_widths` fiber widths are judged, so a long
+/// median width. Only branches shorter than `fibril_max_widths` fiber widths are judged, so a long
 /// thin fiber crossing a thick one keeps its arms.
 fn fibril_tails(graph: &SkeletonGraph, distance: &DistanceMap, params: &GraphParams) -> Vec<usize> {
     let mut all_widths: Vec<f64> = graph
@@ -199,7 +209,7 @@ fn fibril_tails(graph: &SkeletonGraph, distance: &DistanceMap, params: &GraphPar
         };
         // Tips taper, so the junction next to one is narrower than the fiber: the length limit
         // is in widths of the fiber.
-        if branch.length >= params.tip_fork_max_widths * component_width {
+        if branch.length >= params.fibril_max_widths * component_width {
             continue;
         }
         let jw = junction_width(graph, junction, distance);
@@ -385,6 +395,40 @@ mod tests {
         let pruned = prune(&skeleton, &d, &GraphParams::default());
         assert!(!pruned.skeleton.get(78, 38), "the tail is gone");
         assert!(pruned.skeleton.get(66, 20), "the stub stays");
+        assert_eq!(pruned.graph.branches.len(), 1);
+    }
+    #[test]
+    fn a_straight_fibril_does_not_take_the_place_of_a_bent_tip() {
+        // Body 9 px wide along y = 20 to x = 60; its tip bends 35 degrees down for 8 px, and a
+        // fibril one pixel wide runs straight on for 20 px. The fibril continues the body more
+        // straightly, but it is the tail: the bent stub is the fiber's end.
+        let mut fiber = Mask::new(100, 60);
+        let mut skeleton = Mask::new(100, 60);
+        for x in 5..=60 {
+            skeleton.set(x, 20, true);
+            for y in 16..=24 {
+                fiber.set(x, y, true);
+            }
+        }
+        for k in 1..=8usize {
+            let (x, y) = (60 + k, 20 + (k as f64 * 0.7).round() as usize);
+            skeleton.set(x, y, true);
+            for dy in 0..=8 {
+                for dx in 0..=8 {
+                    if (dx as f64 - 4.0).hypot(dy as f64 - 4.0) <= 4.0 {
+                        fiber.set(x + dx - 4, y + dy - 4, true);
+                    }
+                }
+            }
+        }
+        for x in 61..=80 {
+            skeleton.set(x, 20, x > 62);
+            fiber.set(x, 20, true);
+        }
+        let d = euclidean_distance(&fiber);
+        let pruned = prune(&skeleton, &d, &GraphParams::default());
+        assert!(!pruned.skeleton.get(80, 20), "the fibril is gone");
+        assert!(pruned.skeleton.get(68, 26), "the stub stays");
         assert_eq!(pruned.graph.branches.len(), 1);
     }
 }
