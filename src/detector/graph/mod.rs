@@ -313,6 +313,69 @@ fn trimmed_range(
     }
 }
 
+/// Consecutive centreline pixels at least the body width that mark the fiber's body.
+const BODY_RUN: usize = 3;
+/// Median width, in fiber widths, under which a thin run at a free end of the centreline is a
+/// fibril tail; a tapered tip's thin part is wider (its width falls off like a power of the
+/// distance to the tip, about 0.4 widths in the middle of the part under 0.6).
+const FIBRIL_MEDIAN_WIDTHS: f64 = 0.3;
+
+/// Indices of the first and last centreline pixel once a fibril tail the centreline runs out
+/// along is taken off each free end: the pixels before the first [`BODY_RUN`] pixels in a row
+/// at least `body_width` wide, when their median width is at most `fibril_width`. Pruning
+/// removes tails that branch off a fiber; a tail growing out of the corner of a blunt tip
+/// continues the corner's prong with no junction between them and carries the centreline out
+/// along it instead. Taken back to the body, the end is then carried to the real tip by tip
+/// extension.
+fn fibril_free_range(
+    widths: &[f64],
+    body_width: f64,
+    fibril_width: f64,
+    closed: bool,
+    ends_at_junction: [bool; 2],
+) -> (usize, usize) {
+    let last = widths.len().saturating_sub(1);
+    if closed {
+        return (0, last);
+    }
+    let tail_length = |order: &mut dyn Iterator<Item = usize>| -> Option<usize> {
+        let mut run = 0;
+        let mut thin = Vec::new();
+        for (k, i) in order.enumerate() {
+            run = if widths[i] >= body_width { run + 1 } else { 0 };
+            if run == BODY_RUN {
+                let tail = k + 1 - BODY_RUN;
+                thin.truncate(tail);
+                if tail < BODY_RUN {
+                    return Some(0);
+                }
+                thin.sort_by(f64::total_cmp);
+                return Some(if thin[thin.len() / 2] <= fibril_width {
+                    tail
+                } else {
+                    0
+                });
+            }
+            thin.push(widths[i]);
+        }
+        None
+    };
+    let lo = if ends_at_junction[0] {
+        Some(0)
+    } else {
+        tail_length(&mut (0..=last))
+    };
+    let back = if ends_at_junction[1] {
+        Some(0)
+    } else {
+        tail_length(&mut (0..=last).rev())
+    };
+    match (lo, back) {
+        (Some(lo), Some(back)) if lo + back + BODY_RUN < last => (lo, last - back),
+        _ => (0, last),
+    }
+}
+
 /// Ends, measurements and grasp points of one centreline (flags are the caller's).
 fn describe(
     trace: &Trace,
@@ -334,7 +397,20 @@ fn describe(
     // The last half width or so of a thinned end bends towards a corner of the tip: leave it out
     // of the tangent and extend from where the centreline is still on the fiber's axis.
     let trim = params.tip_trim_widths * width;
-    let (lo, hi) = trimmed_range(&trace.pixels, trim, trace.closed, trace.ends_at_junction);
+    let (body_lo, body_hi) = fibril_free_range(
+        &all_widths,
+        params.fibril_width_ratio * width,
+        FIBRIL_MEDIAN_WIDTHS * width,
+        trace.closed,
+        trace.ends_at_junction,
+    );
+    let (lo, hi) = trimmed_range(
+        &trace.pixels[body_lo..=body_hi],
+        trim,
+        trace.closed,
+        trace.ends_at_junction,
+    );
+    let (lo, hi) = (body_lo + lo, body_lo + hi);
     let pixels = &trace.pixels[lo..=hi];
     let widths = &all_widths[lo..=hi];
     let fit = (params.tangent_fit_widths * width).max(3.0);

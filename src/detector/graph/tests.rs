@@ -473,3 +473,30 @@ mod with_thinning {
         );
     }
 }
+
+#[test]
+fn a_fibril_run_at_a_free_end_is_cut_and_a_tapered_tip_is_kept() {
+    // Widths along a centreline 9 px wide: a fibril 1 px wide at the start, a taper at the end.
+    let mut widths = vec![1.0; 6];
+    widths.extend([9.0; 20]);
+    widths.extend([5.0, 4.0, 3.0, 2.0]);
+    let last = widths.len() - 1;
+    assert_eq!(
+        super::fibril_free_range(&widths, 5.4, 2.7, false, [false, false]),
+        (6, last)
+    );
+    // An end on a junction, and a closed ring, are left whole.
+    assert_eq!(
+        super::fibril_free_range(&widths, 5.4, 2.7, false, [true, false]),
+        (0, last)
+    );
+    assert_eq!(
+        super::fibril_free_range(&widths, 5.4, 2.7, true, [false, false]),
+        (0, last)
+    );
+    // Nothing as wide as the body: kept whole.
+    assert_eq!(
+        super::fibril_free_range(&[1.0; 10], 5.4, 2.7, false, [false, false]),
+        (0, 9)
+    );
+}
