@@ -117,6 +117,10 @@ pub fn end_tangent(centreline: &[[usize; 2]], fit_length: f64) -> Option<[f64; 2
 /// fibril tail.
 const MAX_THIN_RUN: u8 = 2;
 
+/// Pixels beyond half the fiber's width from the end's axis where an end face may still lie (the
+/// tangent is a few degrees off, edges are rasterised).
+const CORRIDOR_SLACK: f64 = 1.5;
+
 /// Marching step along the tangent, pixels; the crossing is then refined by bisection.
 const STEP: f64 = 0.25;
 
@@ -214,7 +218,8 @@ pub fn extend_tip(
 }
 
 /// The middle of the fiber's end face: the component's edge pixels ahead of `start` (within 60°
-/// of `direction`, within `reach` along paths inside the component) that are farthest from it,
+/// of `direction` and within half of `width` plus [`CORRIDOR_SLACK`] of the axis through `start`
+/// along it, within `reach` along paths inside the component) that are farthest from it,
 /// those within half a radius of the farthest, averaged, then moved half a pixel out to the edge
 /// itself. A flat end face and a rounded one both average to their middle, so the end does not
 /// depend on the last few degrees of the tangent, which thinning bends towards a corner of the
@@ -311,6 +316,10 @@ pub fn end_face_centre(
             let (vx, vy) = (x as f64 - start[0] as f64, y as f64 - start[1] as f64);
             let len = (vx * vx + vy * vy).sqrt();
             if len < 1.0 || (vx * direction[0] + vy * direction[1]) < cos_limit * len {
+                continue;
+            }
+            // The end face lies across the fiber's axis, within its half width of it.
+            if (vx * direction[1] - vy * direction[0]).abs() > 0.5 * width + CORRIDOR_SLACK {
                 continue;
             }
             edge.push(([x as f64, y as f64], g));
@@ -451,6 +460,27 @@ mod tests {
         let end = extend_tip(&m, &centreline, 10.5, 14.0, 7.0);
         assert!(
             (end.tip[0] - 30.5).abs() < 1.0 && (end.tip[1] - 12.0).abs() < 1.0,
+            "tip {:?}",
+            end.tip
+        );
+    }
+    #[test]
+    fn a_blob_beside_the_tip_does_not_pull_the_end_off_the_axis() {
+        // A bar 7 px wide ending at x = 30.5, and a blob of radius 5 stuck to the side of its tip
+        // (noise grown onto a faint fiber): the end stays within the bar's half width (and the
+        // corridor's slack) of its axis; searched over the whole cone it lands 9 px off.
+        let mut m = band(60, 40, [5.0, 20.0], [30.0, 20.0], 3.5);
+        for y in 0..40usize {
+            for x in 0..60usize {
+                if (x as f64 - 34.0).hypot(y as f64 - 27.0) <= 5.0 {
+                    m.set(x, y, true);
+                }
+            }
+        }
+        let centreline: Vec<[usize; 2]> = (10..=27).rev().map(|x| [x, 20]).collect();
+        let end = extend_tip(&m, &centreline, 10.5, 14.0, 7.0);
+        assert!(
+            (end.tip[1] - 20.0).abs() <= 0.5 * 7.0 + CORRIDOR_SLACK,
             "tip {:?}",
             end.tip
         );
