@@ -81,14 +81,14 @@
         # Join two objects whose ends face each other across a crack narrower than the fiber.
         bridge_cracks: true
         # Relative background range (max - min) / max above which it is corrected.
-        uneven_lighting_threshold: 0.2
+        uneven_lighting_threshold: 0.02
         # Otsu closer to the background than this many noise deviations: faint fibers,
         # found by hysteresis on the smoothed image.
         faint_separation_sigmas: 6.0
         # Faint mode: seeds are this many smoothed-noise deviations from the background.
         faint_seed_sigmas: 5.0
         # Faint mode: connected pixels this many deviations from the background join them.
-        faint_grow_sigmas: 2.5
+        faint_grow_sigmas: 4.5
 
     # Input sensor_msgs/Image topic (start-up only).
     image_topic: /camera/image_raw

@@ -130,7 +130,9 @@ pub struct GraphParams {
     /// fiber (a crack or a light spot broke one fiber in two). Default `true`.
     pub bridge_cracks: bool,
     /// Relative range `(max - min) / max` of the background estimate above which the image is
-    /// corrected. Default `0.2`: dry images' vignetting stays under it, droplets go far over.
+    /// corrected. Default `0.02`: a dry image's vignetting of a few percent already darkens its
+    /// corners as much as a faint fiber (absorbance 7-20 %) darkens the background, and Otsu then
+    /// takes the corners for fibers; droplets go far over.
     pub uneven_lighting_threshold: f64,
     /// Otsu's level closer to the background level than this many noise deviations means the
     /// fibers are faint, and they are found by hysteresis on the smoothed image. Default `6`.
@@ -139,7 +141,8 @@ pub struct GraphParams {
     /// fibers. Default `5`.
     pub faint_seed_sigmas: f64,
     /// Faint mode: connected pixels this many deviations from the background join the seeds.
-    /// Default `2.5`.
+    /// Default `4.5`: lower, the smoothed noise around a faint tip joins it and carries the end
+    /// past the tip.
     pub faint_grow_sigmas: f64,
 }
 
@@ -173,10 +176,10 @@ impl Default for GraphParams {
             min_aspect_ratio: 3.0,
             auto_background: true,
             bridge_cracks: true,
-            uneven_lighting_threshold: 0.2,
+            uneven_lighting_threshold: 0.02,
             faint_separation_sigmas: 6.0,
             faint_seed_sigmas: 5.0,
-            faint_grow_sigmas: 2.5,
+            faint_grow_sigmas: 4.5,
         }
     }
 }
