@@ -32,6 +32,9 @@ pub struct ImageScore {
     pub detected_ends: usize,
     /// Matched pairs: (true end index, detected end index, distance in px).
     pub matches: Vec<(usize, usize, f64)>,
+    /// Width of the fiber of each true end, px, when known (empty from [`score_ends`]).
+    #[serde(default)]
+    pub true_widths: Vec<f64>,
 }
 
 impl ImageScore {
@@ -42,7 +45,14 @@ impl ImageScore {
 
 /// Scores the ends of `detected` fibers against an image's ground truth.
 pub fn score_image(truth: &ImageTruth, detected: &[Vec<[f64; 2]>]) -> ImageScore {
-    score_ends(&truth.ends_with_tolerance(), detected)
+    ImageScore {
+        true_widths: truth
+            .fibers
+            .iter()
+            .flat_map(|f| [f.width_px, f.width_px])
+            .collect(),
+        ..score_ends(&truth.ends_with_tolerance(), detected)
+    }
 }
 
 /// Scores detected fibers' ends against true ends given with their tolerance (px).
@@ -74,6 +84,7 @@ pub fn score_ends(truth: &[([f64; 2], f64)], detected: &[Vec<[f64; 2]>]) -> Imag
         true_ends: truth.len(),
         detected_ends: ends.len(),
         matches,
+        true_widths: Vec::new(),
     }
 }
 
@@ -93,6 +104,9 @@ pub struct ScenarioScore {
     pub median_error_px: Option<f64>,
     /// 95th percentile (linear interpolation between ranks) of matched distances, px.
     pub p95_error_px: Option<f64>,
+    /// 95th percentile of matched distances in widths of the end's fiber (the issue's criterion
+    /// is half a width); `None` without matches of known width.
+    pub p95_error_widths: Option<f64>,
 }
 
 impl ScenarioScore {
@@ -104,6 +118,15 @@ impl ScenarioScore {
             .flat_map(|i| i.matches.iter().map(|m| m.2))
             .collect();
         errors.sort_by(f64::total_cmp);
+        let mut relative: Vec<f64> = images
+            .iter()
+            .flat_map(|i| {
+                i.matches.iter().filter_map(|&(t, _, d)| {
+                    i.true_widths.get(t).filter(|w| **w > 0.0).map(|w| d / w)
+                })
+            })
+            .collect();
+        relative.sort_by(f64::total_cmp);
         let matched = errors.len();
         let ratio = |num: usize, den: usize| (den > 0).then(|| num as f64 / den as f64);
         ScenarioScore {
@@ -116,6 +139,7 @@ impl ScenarioScore {
             precision: ratio(matched, detected_ends),
             median_error_px: percentile(&errors, 0.5),
             p95_error_px: percentile(&errors, 0.95),
+            p95_error_widths: percentile(&relative, 0.95),
         }
     }
 }
@@ -160,17 +184,18 @@ pub fn markdown_table(scores: &[ScenarioScore]) -> String {
     let pct = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{:.1} %", 100.0 * v));
     let px = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.2}"));
     let mut out = String::from(
-        "| scenario | recall | precision | median error (px) | p95 error (px) | images | true ends | detected ends |\n\
-         |---|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| scenario | recall | precision | median error (px) | p95 error (px) | p95 error (widths) | images | true ends | detected ends |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for s in scores {
         out.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             s.scenario,
             pct(s.recall),
             pct(s.precision),
             px(s.median_error_px),
             px(s.p95_error_px),
+            px(s.p95_error_widths),
             s.images,
             s.true_ends,
             s.detected_ends
@@ -218,6 +243,26 @@ mod tests {
             fiber(0, [20.0, 20.0], [200.0, 40.0], 8.0),
             fiber(1, [50.0, 250.0], [350.0, 200.0], 20.0),
         ])
+    }
+
+    #[test]
+    fn errors_in_widths_divide_by_each_ends_own_fiber() {
+        // 4 px off on the 8 px fiber (half a width), 4 px off on the 20 px one (a fifth).
+        let t = two_fibers();
+        let det = vec![
+            vec![[24.0, 20.0], [200.0, 40.0]],
+            vec![[50.0, 254.0], [350.0, 200.0]],
+        ];
+        let s = ScenarioScore::from_images("test", &[score_image(&t, &det)]);
+        let widths = s.p95_error_widths.unwrap();
+        // Sorted relative errors 0, 0, 0.2, 0.5: the 95th percentile is 0.2 + 0.85 * 0.3.
+        assert!((widths - 0.455).abs() < 1e-9, "{widths}");
+        // Without widths (score_ends alone) there is no relative figure.
+        let bare = score_ends(&t.ends_with_tolerance(), &det);
+        assert_eq!(
+            ScenarioScore::from_images("t", &[bare]).p95_error_widths,
+            None
+        );
     }
 
     #[test]
@@ -338,7 +383,7 @@ mod tests {
         let s = ScenarioScore::from_images("wet", &[score_image(&t, &[])]);
         let table = markdown_table(&[s]);
         assert!(
-            table.contains("| wet | 0.0 % | - | - | - | 1 | 4 | 0 |"),
+            table.contains("| wet | 0.0 % | - | - | - | - | 1 | 4 | 0 |"),
             "{table}"
         );
     }
