@@ -77,12 +77,14 @@ fn scratch_copy(tmp: &Path, name: &str) -> PathBuf {
     dir
 }
 
-/// `fiber-ends detect --json` on the bag's PNG frames: one report per frame, in frame order.
+/// `fiber-ends detect --json` on the bag's PNG frames: one report per frame, in frame order, at
+/// the scale `replay` detects at without a calibration (its `--meters-per-pixel` default).
 fn detect_json_of_the_frames(count: usize, settings: &[&str]) -> Vec<Value> {
     let frames: Vec<PathBuf> = (0..count)
         .map(|i| testdata("frames").join(format!("frame_{i:02}.png")))
         .collect();
-    let mut command = args!["detect", "--json"];
+    let scale = fiber_ends::cli::replay::DEFAULT_METERS_PER_PIXEL.to_string();
+    let mut command = args!["detect", "--json", "--meters-per-pixel", &scale];
     command.extend(settings.iter().map(std::ffi::OsString::from));
     command.extend(frames.iter().map(std::ffi::OsString::from));
     let output = fiber_ends(command);

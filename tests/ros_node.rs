@@ -199,8 +199,12 @@ fn raw_frame(png: &Path, encoding: &str, dir: &Path) -> PathBuf {
 }
 
 /// What `fiber-ends detect --json` gives for the image: the ends of every fiber, pixels.
+/// The ends `fiber-ends detect` finds at the node's default scale (its micrometer settings use it).
 fn reference_ends(png: &Path) -> Vec<Vec<[f64; 2]>> {
-    reference_fibers(png, &[])
+    let scale = fiber_ends::ros::params::NodeSettings::default()
+        .meters_per_pixel
+        .to_string();
+    reference_fibers(png, &["--meters-per-pixel", &scale])
         .iter()
         .map(|f| {
             f["endpoints_px"]

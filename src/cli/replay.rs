@@ -14,7 +14,9 @@ use super::settings::DetectorArgs;
 use crate::bag::{self, Bag, BagError, BagMessage, ResultBagWriter};
 use crate::detector::{Detection, GrayImage};
 use crate::interfaces::cdr::{from_cdr_bytes, to_cdr_bytes};
-use crate::interfaces::endpoints::{endpoints_message, FrameCounters, PixelMapper, ScaledPixels};
+use crate::interfaces::endpoints::{
+    config_at_mapper_scale, endpoints_message, FrameCounters, PixelMapper, ScaledPixels,
+};
 use crate::interfaces::image_convert::{compressed_to_gray, image_to_gray, ConvertLimits};
 use crate::interfaces::{CompressedImage, FiberEndpoints, Header, Image, RosMessage};
 use crate::ros::calibrated::{load_calibration, CalibratedMapper};
@@ -74,7 +76,8 @@ pub struct ReplayArgs {
         requires = "calibration"
     )]
     pub table_position: Option<Vec<f64>>,
-    /// Scale of `ends` without a calibration (frame `camera_pixels_scaled`).
+    /// Scale of `ends` without a calibration (frame `camera_pixels_scaled`); the detector's
+    /// micrometer settings use it too, as the node's do.
     #[arg(long, default_value_t = DEFAULT_METERS_PER_PIXEL)]
     pub meters_per_pixel: f64,
 }
@@ -258,7 +261,10 @@ pub fn run(args: ReplayArgs) -> Result<ReplaySummary, ReplayError> {
                 continue;
             }
         };
-        let (detection, detect_ms) = timed_detect(&image, &config);
+        // At the scale of the published lengths, as the node detects.
+        let scaled =
+            config_at_mapper_scale(&config, mapper.as_ref(), image.width(), image.height());
+        let (detection, detect_ms) = timed_detect(&image, &scaled);
         // Conversion included, as the node reports it in processing_time.
         let processing = frame_started.elapsed();
         for output in &mut outputs {

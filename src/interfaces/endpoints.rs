@@ -7,6 +7,24 @@ use crate::detector::{self, Detection, FiberFlag};
 use super::fiber_ends_msgs::{Fiber, FiberEndpoints, GraspPoint};
 use super::standard::{Duration, Header, Point, Vector3};
 
+/// `config` with the scale `mapper` gives at the centre of a `width` x `height` image, so the
+/// detector's micrometer settings (minimum fiber length, grasp offset, clearance) use the scale
+/// the published lengths use. The node and `replay` both detect with it, so they agree.
+pub fn config_at_mapper_scale(
+    config: &detector::DetectorConfig,
+    mapper: &dyn PixelMapper,
+    width: usize,
+    height: usize,
+) -> detector::DetectorConfig {
+    let centre = [width as f64 / 2.0, height as f64 / 2.0];
+    detector::DetectorConfig {
+        meters_per_pixel: mapper
+            .meters_per_pixel_at(centre)
+            .filter(|s| s.is_finite() && *s > 0.0),
+        ..config.clone()
+    }
+}
+
 /// Why a pixel could not be mapped.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MapError {

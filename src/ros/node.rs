@@ -14,7 +14,9 @@ use ros2_client::{
 };
 
 use crate::detector::{self, Detection, DetectorConfig, GrayImage};
-use crate::interfaces::endpoints::{endpoints_message, FrameCounters, PixelMapper, ScaledPixels};
+use crate::interfaces::endpoints::{
+    config_at_mapper_scale, endpoints_message, FrameCounters, PixelMapper, ScaledPixels,
+};
 use crate::interfaces::fiber_ends_msgs::services;
 use crate::interfaces::image_convert::{compressed_to_gray, image_to_gray, ConvertLimits};
 use crate::interfaces::{
@@ -689,11 +691,12 @@ fn detection_worker(
         };
         // The micrometer settings use the scale the published lengths use.
         let mapper = mapper_for(&state);
-        let centre = [gray.width() as f64 / 2.0, gray.height() as f64 / 2.0];
-        let mut config = settings.detector.clone();
-        config.meters_per_pixel = mapper
-            .meters_per_pixel_at(centre)
-            .filter(|s| s.is_finite() && *s > 0.0);
+        let config = config_at_mapper_scale(
+            &settings.detector,
+            mapper.as_ref(),
+            gray.width(),
+            gray.height(),
+        );
         let detection = match run_detection(&gray, &config) {
             Ok(d) => d,
             Err(e) => {
