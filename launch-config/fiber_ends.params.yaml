@@ -19,7 +19,7 @@
       # End selection method: paper (the paper's principal-axis rule) or graph
       # (longest geodesic path of the pruned skeleton graph, with entanglement
       # flags; settings below).
-      method: paper
+      method: graph
       # Settings of the graph method; widths are local fiber widths.
       graph:
         # End branches shorter than this many widths are fibril tails, pruned.

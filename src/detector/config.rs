@@ -19,12 +19,14 @@ pub enum Polarity {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
-    /// The paper's rule: extreme endpoint candidates along the first principal axis.
-    #[default]
+    /// The paper's rule: extreme endpoint candidates along the first principal axis. Kept for
+    /// comparison and for the paper's own figures.
     Paper,
-    /// Beyond the paper (issue 6): the two ends of the longest geodesic path of the
-    /// spur-pruned skeleton graph, extended to the mask edge, with entanglement flags, grasp
-    /// points and measurements. Settings in [`GraphParams`].
+    /// The default, beyond the paper (issue 6): the two ends of the longest geodesic path of
+    /// the spur-pruned skeleton graph, extended to the mask edge, with entanglement flags, grasp
+    /// points and measurements. Settings in [`GraphParams`]. It measures better than `Paper` on
+    /// every synthetic scenario (README, "Accuracy").
+    #[default]
     Graph,
 }
 
@@ -362,7 +364,7 @@ impl Default for DetectorConfig {
             median_window: 0,
             min_major_axis_ratio: 0.3,
             min_object_pixels: 0,
-            method: Method::Paper,
+            method: Method::default(),
             graph: GraphParams::default(),
             meters_per_pixel: None,
         }

@@ -82,6 +82,14 @@ pub fn detect(image: &GrayImage, config: &DetectorConfig) -> Detection {
 mod tests {
     use super::*;
 
+    /// The paper's pipeline, which these tests describe (the default method is the graph one).
+    fn paper() -> DetectorConfig {
+        DetectorConfig {
+            method: Method::Paper,
+            ..DetectorConfig::default()
+        }
+    }
+
     fn image_with(
         w: usize,
         h: usize,
@@ -103,14 +111,14 @@ mod tests {
     #[test]
     fn empty_image_gives_no_fibers_and_no_panic() {
         let image = GrayImage::from_u8(8, 8, vec![128; 64]).unwrap();
-        let detection = detect(&image, &DetectorConfig::default());
+        let detection = detect(&image, &paper());
         assert!(detection.fibers.is_empty());
     }
 
     #[test]
     fn fiber_cut_by_the_border_is_flagged() {
         let image = image_with(40, 20, 220, |x, y| x < 30 && (8..12).contains(&y));
-        let detection = detect(&image, &DetectorConfig::default());
+        let detection = detect(&image, &paper());
         assert_eq!(detection.fibers.len(), 1);
         assert!(detection.fibers[0]
             .flags
@@ -123,7 +131,7 @@ mod tests {
         // Hole filling turns a closed ring into a disc, so the case that is
         // left in practice is an object that thins to a single pixel.
         let image = image_with(20, 20, 220, |x, y| (x, y) == (9, 9));
-        let detection = detect(&image, &DetectorConfig::default());
+        let detection = detect(&image, &paper());
         assert_eq!(detection.fibers.len(), 1);
         let fiber = &detection.fibers[0];
         assert!(fiber.flags.contains(&FiberFlag::SingleEndpoint));
@@ -135,7 +143,7 @@ mod tests {
         let image = image_with(60, 30, 30, |x, y| {
             (5..55).contains(&x) && (12..16).contains(&y)
         });
-        let detection = detect(&image, &DetectorConfig::default());
+        let detection = detect(&image, &paper());
         assert!(!detection.fibers_dark);
         assert_eq!(detection.fibers.len(), 1);
         assert_eq!(detection.fibers[0].endpoints_px.len(), 2);
