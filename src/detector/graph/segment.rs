@@ -400,7 +400,9 @@ impl CoarseBackground {
         }
     }
 
-    /// The grid interpolated bilinearly at pixel `(x, y)`, block centres at the grid points.
+    /// The grid interpolated bilinearly at pixel `(x, y)`, block centres at the grid points: the
+    /// definition [`flatten`](Self::flatten) is tested against.
+    #[cfg(test)]
     fn at(&self, x: usize, y: usize) -> f32 {
         let gx = ((x as f32 + 0.5) / BLOCK as f32 - 0.5).clamp(0.0, (self.columns - 1) as f32);
         let gy = ((y as f32 + 0.5) / BLOCK as f32 - 0.5).clamp(0.0, (self.rows - 1) as f32);
@@ -414,29 +416,70 @@ impl CoarseBackground {
     }
 
     /// `image * mean(background) / background`, rounded and clamped to the sample range.
+    ///
+    /// The bilinear interpolation is separated: each row's background is interpolated between
+    /// two grid rows once, and the columns' grid cells and weights are tabulated once, so a pixel
+    /// costs one interpolation and one multiplication ([`at`](Self::at) per pixel cost more than
+    /// the rest of the graph pipeline).
     fn flatten(&self, image: &GrayImage) -> GrayImage {
         let mean = self.values.iter().sum::<f32>() / self.values.len() as f32;
         let (w, h) = (image.width(), image.height());
-        let gain = |i: usize| mean / self.at(i % w, i / w).max(1.0 / 65535.0);
+        let cell = |p: usize, cells: usize| {
+            let g = ((p as f32 + 0.5) / BLOCK as f32 - 0.5).clamp(0.0, (cells - 1) as f32);
+            let lo = g.floor() as usize;
+            (lo, (lo + 1).min(cells - 1), g - lo as f32)
+        };
+        let column_cells: Vec<(usize, usize, f32)> =
+            (0..w).map(|x| cell(x, self.columns)).collect();
+        let mut row_background = vec![0.0f32; self.columns];
+        let mut gains = vec![0.0f32; w];
+        let mut fill_gains = |y: usize, gains: &mut [f32]| {
+            let (y0, y1, fy) = cell(y, self.rows);
+            let (top, bottom) = (
+                &self.values[y0 * self.columns..][..self.columns],
+                &self.values[y1 * self.columns..][..self.columns],
+            );
+            for ((b, &t), &u) in row_background.iter_mut().zip(top).zip(bottom) {
+                *b = t * (1.0 - fy) + u * fy;
+            }
+            for (g, &(x0, x1, fx)) in gains.iter_mut().zip(&column_cells) {
+                let background = row_background[x0] * (1.0 - fx) + row_background[x1] * fx;
+                *g = mean / background.max(1.0 / 65535.0);
+            }
+        };
         match image {
-            GrayImage::U8 { pixels, .. } => GrayImage::U8 {
-                width: w,
-                height: h,
-                pixels: pixels
-                    .iter()
-                    .enumerate()
-                    .map(|(i, &p)| (f32::from(p) * gain(i) + 0.5).min(255.0) as u8)
-                    .collect(),
-            },
-            GrayImage::U16 { pixels, .. } => GrayImage::U16 {
-                width: w,
-                height: h,
-                pixels: pixels
-                    .iter()
-                    .enumerate()
-                    .map(|(i, &p)| (f32::from(p) * gain(i) + 0.5).min(65535.0) as u16)
-                    .collect(),
-            },
+            GrayImage::U8 { pixels, .. } => {
+                let mut out = Vec::with_capacity(pixels.len());
+                for (y, row) in pixels.chunks_exact(w.max(1)).enumerate() {
+                    fill_gains(y, &mut gains);
+                    out.extend(
+                        row.iter()
+                            .zip(&gains)
+                            .map(|(&p, &g)| (f32::from(p) * g + 0.5).min(255.0) as u8),
+                    );
+                }
+                GrayImage::U8 {
+                    width: w,
+                    height: h,
+                    pixels: out,
+                }
+            }
+            GrayImage::U16 { pixels, .. } => {
+                let mut out = Vec::with_capacity(pixels.len());
+                for (y, row) in pixels.chunks_exact(w.max(1)).enumerate() {
+                    fill_gains(y, &mut gains);
+                    out.extend(
+                        row.iter()
+                            .zip(&gains)
+                            .map(|(&p, &g)| (f32::from(p) * g + 0.5).min(65535.0) as u16),
+                    );
+                }
+                GrayImage::U16 {
+                    width: w,
+                    height: h,
+                    pixels: out,
+                }
+            }
         }
     }
 }
@@ -585,6 +628,26 @@ mod tests {
         assert_eq!((bar.bbox.y, bar.bbox.height), (96, 8));
         // Otsu alone takes the spots.
         assert_eq!(threshold(&image, Polarity::Auto).polarity, Polarity::Light);
+    }
+
+    #[test]
+    fn separated_flat_field_equals_the_pixel_by_pixel_one() {
+        let image = ramp_with_bar(0.6, 0.4);
+        let grid = CoarseBackground::estimate(&image);
+        let flat = grid.flatten(&image);
+        let mean = grid.values.iter().sum::<f32>() / grid.values.len() as f32;
+        let (GrayImage::U8 { pixels, width, .. }, GrayImage::U8 { pixels: out, .. }) =
+            (&image, &flat)
+        else {
+            panic!("8-bit in, 8-bit out");
+        };
+        for (i, (&p, &q)) in pixels.iter().zip(out).enumerate() {
+            let expected = f32::from(p) * mean / grid.at(i % width, i / width);
+            assert!(
+                (f32::from(q) - expected).abs() <= 0.51,
+                "pixel {i}: {q} vs {expected}"
+            );
+        }
     }
 
     #[test]
