@@ -432,7 +432,6 @@ impl CoarseBackground {
         let column_cells: Vec<(usize, usize, f32)> =
             (0..w).map(|x| cell(x, self.columns)).collect();
         let mut row_background = vec![0.0f32; self.columns];
-        let mut gains = vec![0.0f32; w];
         let mut fill_gains = |y: usize, gains: &mut [f32]| {
             let (y0, y1, fy) = cell(y, self.rows);
             let (top, bottom) = (
@@ -448,40 +447,38 @@ impl CoarseBackground {
             }
         };
         match image {
-            GrayImage::U8 { pixels, .. } => {
-                let mut out = Vec::with_capacity(pixels.len());
-                for (y, row) in pixels.chunks_exact(w.max(1)).enumerate() {
-                    fill_gains(y, &mut gains);
-                    out.extend(
-                        row.iter()
-                            .zip(&gains)
-                            .map(|(&p, &g)| (f32::from(p) * g + 0.5).min(255.0) as u8),
-                    );
-                }
-                GrayImage::U8 {
-                    width: w,
-                    height: h,
-                    pixels: out,
-                }
-            }
-            GrayImage::U16 { pixels, .. } => {
-                let mut out = Vec::with_capacity(pixels.len());
-                for (y, row) in pixels.chunks_exact(w.max(1)).enumerate() {
-                    fill_gains(y, &mut gains);
-                    out.extend(
-                        row.iter()
-                            .zip(&gains)
-                            .map(|(&p, &g)| (f32::from(p) * g + 0.5).min(65535.0) as u16),
-                    );
-                }
-                GrayImage::U16 {
-                    width: w,
-                    height: h,
-                    pixels: out,
-                }
-            }
+            GrayImage::U8 { pixels, .. } => GrayImage::U8 {
+                width: w,
+                height: h,
+                pixels: scale_rows(pixels, w, &mut fill_gains, |p, g| {
+                    (f32::from(p) * g + 0.5).min(255.0) as u8
+                }),
+            },
+            GrayImage::U16 { pixels, .. } => GrayImage::U16 {
+                width: w,
+                height: h,
+                pixels: scale_rows(pixels, w, &mut fill_gains, |p, g| {
+                    (f32::from(p) * g + 0.5).min(65535.0) as u16
+                }),
+            },
         }
     }
+}
+
+/// Each `width`-sample row of `pixels` scaled by the gains `fill_gains` writes for that row.
+fn scale_rows<T: Copy>(
+    pixels: &[T],
+    width: usize,
+    fill_gains: &mut impl FnMut(usize, &mut [f32]),
+    scale: impl Fn(T, f32) -> T,
+) -> Vec<T> {
+    let mut gains = vec![0.0f32; width];
+    let mut out = Vec::with_capacity(pixels.len());
+    for (y, row) in pixels.chunks_exact(width.max(1)).enumerate() {
+        fill_gains(y, &mut gains);
+        out.extend(row.iter().zip(&gains).map(|(&p, &g)| scale(p, g)));
+    }
+    out
 }
 
 /// The median of every [`BLOCK`]x[`BLOCK`] block (the upper middle of an even count, as a
