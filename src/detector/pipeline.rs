@@ -9,10 +9,12 @@ use super::{Detection, DetectorConfig, Fiber, FiberFlag, GrayImage, Method, Pola
 /// Finds the fibers in `image` and the two ends of each, as the paper does:
 /// background correction when `median_window` is set (3.5), Otsu, hole
 /// filling, components and the major-axis rule (3.1), thinning and skeleton
-/// endpoints (3.2), and the principal-axis choice among them (3.3, 3.4).
+/// endpoints (3.2), and the principal-axis choice among them (3.3, 3.4). With
+/// `method: graph` (the default) it runs [`detect_graph`](super::graph::detect::detect_graph)
+/// instead.
 ///
 /// ```
-/// use fiber_ends::detector::{detect, DetectorConfig, GrayImage};
+/// use fiber_ends::detector::{detect, DetectorConfig, GrayImage, Method};
 /// // One dark diagonal-ish bar, 5 pixels thick, on a bright background.
 /// let (w, h) = (60, 40);
 /// let mut pixels = vec![200u8; w * h];
@@ -22,7 +24,8 @@ use super::{Detection, DetectorConfig, Fiber, FiberFlag, GrayImage, Method, Pola
 ///     }
 /// }
 /// let image = GrayImage::from_u8(w, h, pixels).unwrap();
-/// let detection = detect(&image, &DetectorConfig::default());
+/// let paper = DetectorConfig { method: Method::Paper, ..DetectorConfig::default() };
+/// let detection = detect(&image, &paper);
 /// assert_eq!(detection.fibers.len(), 1);
 /// let ends = &detection.fibers[0].endpoints_px;
 /// assert_eq!(ends.len(), 2);
