@@ -203,21 +203,25 @@ pub fn threshold(image: &GrayImage, polarity: Polarity) -> Thresholded {
     let counts = histogram(image);
     let level = otsu_level_from_histogram(&counts);
     let polarity = match polarity {
-        Polarity::Auto => {
-            let light_pixels = count_above(image, &counts, level);
-            let dark_pixels = image.width() * image.height() - light_pixels;
-            if light_pixels < dark_pixels {
-                Polarity::Light
-            } else {
-                Polarity::Dark
-            }
-        }
+        Polarity::Auto => minority_side(image, &counts, level),
         forced => forced,
     };
     Thresholded {
         fibers: split_at_level(image, level, polarity == Polarity::Light),
         level,
         polarity,
+    }
+}
+
+/// The paper's polarity rule: the side of `level` with fewer samples is the fibers' (an exact
+/// tie counts as `Dark`); `counts` is the image's [`histogram`].
+pub fn minority_side(image: &GrayImage, counts: &[u64; BINS], level: f64) -> Polarity {
+    let light_pixels = count_above(image, counts, level);
+    let dark_pixels = image.width() * image.height() - light_pixels;
+    if light_pixels < dark_pixels {
+        Polarity::Light
+    } else {
+        Polarity::Dark
     }
 }
 

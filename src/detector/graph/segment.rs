@@ -29,7 +29,7 @@ use crate::detector::fill_holes::fill_holes_in;
 use crate::detector::graph::hysteresis::grow;
 use crate::detector::segment::{background_corrected, Segmentation};
 use crate::detector::threshold::{
-    histogram, otsu_level_from_histogram, split_at_level, threshold, Thresholded,
+    histogram, minority_side, otsu_level_from_histogram, split_at_level, Thresholded,
 };
 use crate::detector::{DetectorConfig, GrayImage, Mask, Polarity};
 
@@ -230,6 +230,7 @@ fn fiber_side_threshold(image: &GrayImage, setting: Polarity, noise: NoiseLevel)
     let bins = counts.len();
     let median_bin = ((noise.median * 255.0).round() as usize).min(bins - 1);
     let tail_bins = ((TAIL_SIGMAS * noise.sigma * 255.0).ceil() as usize).max(1);
+    let otsu_level = otsu_level_from_histogram(&counts);
     let polarity = match setting {
         Polarity::Auto => {
             let darker: u64 = counts[..median_bin.saturating_sub(tail_bins)].iter().sum();
@@ -240,13 +241,13 @@ fn fiber_side_threshold(image: &GrayImage, setting: Polarity, noise: NoiseLevel)
                 std::cmp::Ordering::Greater => Polarity::Dark,
                 std::cmp::Ordering::Less => Polarity::Light,
                 // No object pixels either way (a faint image): the paper's minority rule.
-                std::cmp::Ordering::Equal => return threshold(image, setting),
+                std::cmp::Ordering::Equal => minority_side(image, &counts, otsu_level),
             }
         }
         forced => forced,
     };
     let light = polarity == Polarity::Light;
-    let mut level = otsu_level_from_histogram(&counts);
+    let mut level = otsu_level;
     let median = f64::from(noise.median);
     if (light && level <= median) || (!light && level >= median) {
         // Otsu split the background from objects on the other side (reflections in a droplet):
@@ -554,6 +555,7 @@ fn for_each_block<T>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::detector::threshold::threshold;
 
     /// A bright background falling off by `depth` from left to right, with a dark bar of
     /// `contrast` (fraction of the local background) across the middle.
