@@ -273,6 +273,25 @@ def params(node, args):
     return 0
 
 
+def publish_until_answered(node, pub, frame, results, first_sec, timeout):
+    """Publish `frame` stamped first_sec, first_sec + 1, ... until the node answers one."""
+    deadline = time.monotonic() + timeout
+    sent = set()
+
+    def answered():
+        return [m for m in results.messages
+                if (m.header.stamp.sec, m.header.stamp.nanosec) in sent]
+
+    while time.monotonic() < deadline:
+        frame.header.stamp.sec = first_sec + len(sent)
+        frame.header.stamp.nanosec = 1
+        sent.add((frame.header.stamp.sec, 1))
+        pub.publish(frame)
+        if spin_until(node, lambda: answered(), 1.0):
+            return answered()[0]
+    return None
+
+
 def malformed(node, args):
     from rcl_interfaces.msg import Log
 
@@ -296,6 +315,13 @@ def malformed(node, args):
             setattr(m, k, v)
         return m
 
+    # Our publisher seeing the node's reader does not mean the node's reader has
+    # matched us yet, and a frame sent before that is lost. One answered good
+    # frame proves the path, so every bad frame below reaches the node.
+    if publish_until_answered(node, pub, good, results, 100, args.timeout) is None:
+        emit(event="timeout", what="warm-up frame result")
+        return 1
+
     cases = [
         ("unknown_encoding", bad(encoding="yuv422_weird")),
         ("step_times_height_exceeds_data", bad(step=8, data=bytes(16))),
@@ -308,27 +334,15 @@ def malformed(node, args):
         emit(event="published_bad", case=name, stamp=[m.header.stamp.sec, 0])
         # One at a time, so the newest-frame-wins mailbox never drops a bad frame.
         spin_until(node, lambda: False, 0.7)
-    deadline = time.monotonic() + args.timeout
-    seq = 0
-    sent = set()
-
-    def answered():
-        return [m for m in results.messages if (m.header.stamp.sec, m.header.stamp.nanosec) in sent]
-
-    while time.monotonic() < deadline:
-        good.header.stamp.sec = 900 + seq
-        good.header.stamp.nanosec = 1
-        sent.add((good.header.stamp.sec, 1))
-        pub.publish(good)
-        seq += 1
-        if spin_until(node, lambda: answered(), 1.0):
-            emit(event="result", **endpoints_json(answered()[0]))
-            spin_until(node, lambda: False, 1.0)
-            emit(event="rosout", logs=[{"level": m.level, "name": m.name, "msg": m.msg}
-                                       for m in logs if m.name != node.get_name()])
-            return 0
-    emit(event="timeout", what="good frame result")
-    return 1
+    result = publish_until_answered(node, pub, good, results, 900, args.timeout)
+    if result is None:
+        emit(event="timeout", what="good frame result")
+        return 1
+    emit(event="result", **endpoints_json(result))
+    spin_until(node, lambda: False, 1.0)
+    emit(event="rosout", logs=[{"level": m.level, "name": m.name, "msg": m.msg}
+                               for m in logs if m.name != node.get_name()])
+    return 0
 
 
 def main():
