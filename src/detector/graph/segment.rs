@@ -350,20 +350,20 @@ struct CoarseBackground {
 
 impl CoarseBackground {
     fn estimate(image: &GrayImage) -> CoarseBackground {
-        // Block medians of the raw samples: unit scaling is monotone and one-to-one, so the
-        // median sample scaled is the median of the scaled block, without a float copy of
-        // the whole frame or float comparisons.
-        let block_medians = match image {
+        // Block medians of the raw samples, and their medians over the grid: unit scaling is
+        // monotone and one-to-one, so the median sample scaled is the median of the scaled
+        // block, without a float copy of the whole frame or float comparisons.
+        let (block_medians, full_scale) = match image {
             GrayImage::U8 {
                 width,
                 height,
                 pixels,
-            } => block_medians_u8(pixels, *width, *height),
+            } => (block_medians_u8(pixels, *width, *height), 255.0),
             GrayImage::U16 {
                 width,
                 height,
                 pixels,
-            } => block_medians(pixels, *width, *height, 65535.0),
+            } => (block_medians(pixels, *width, *height), 65535.0),
         };
         let columns = image.width().div_ceil(BLOCK).max(1);
         let rows = image.height().div_ceil(BLOCK).max(1);
@@ -371,16 +371,18 @@ impl CoarseBackground {
         let mut values = vec![0.0f32; columns * rows];
         let mut window = Vec::with_capacity(GRID_WINDOW * GRID_WINDOW);
         for gy in 0..rows as isize {
+            let window_rows =
+                (gy - half).max(0) as usize..=(gy + half).min(rows as isize - 1) as usize;
             for gx in 0..columns as isize {
+                let window_columns =
+                    (gx - half).max(0) as usize..=(gx + half).min(columns as isize - 1) as usize;
                 window.clear();
-                for y in (gy - half).max(0)..=(gy + half).min(rows as isize - 1) {
-                    for x in (gx - half).max(0)..=(gx + half).min(columns as isize - 1) {
-                        window.push(block_medians[y as usize * columns + x as usize]);
-                    }
+                for y in window_rows.clone() {
+                    window.extend_from_slice(&block_medians[y * columns..][window_columns.clone()]);
                 }
                 let mid = window.len() / 2;
                 values[gy as usize * columns + gx as usize] =
-                    *window.select_nth_unstable_by(mid, f32::total_cmp).1;
+                    f32::from(*window.select_nth_unstable(mid).1) / full_scale;
             }
         }
         CoarseBackground {
@@ -418,10 +420,10 @@ impl CoarseBackground {
 
     /// `image * mean(background) / background`, rounded and clamped to the sample range.
     ///
-    /// The bilinear interpolation is separated: each row's background is interpolated between
-    /// two grid rows once, and the columns' grid cells and weights are tabulated once, so a pixel
-    /// costs one interpolation and one multiplication ([`at`](Self::at) per pixel cost more than
-    /// the rest of the graph pipeline).
+    /// The bilinear interpolation is separated: every grid row is interpolated along the
+    /// columns once, and each image row blends the two interpolated grid rows around it, so a
+    /// pixel costs one blend, one division and one multiplication in loops the compiler
+    /// vectorizes ([`at`](Self::at) per pixel cost more than the rest of the graph pipeline).
     fn flatten(&self, image: &GrayImage) -> GrayImage {
         let mean = self.values.iter().sum::<f32>() / self.values.len() as f32;
         let (w, h) = (image.width(), image.height());
@@ -432,18 +434,19 @@ impl CoarseBackground {
         };
         let column_cells: Vec<(usize, usize, f32)> =
             (0..w).map(|x| cell(x, self.columns)).collect();
-        let mut row_background = vec![0.0f32; self.columns];
+        let grid_row_across = |gy: usize| -> Vec<f32> {
+            let row = &self.values[gy * self.columns..][..self.columns];
+            column_cells
+                .iter()
+                .map(|&(x0, x1, fx)| row[x0] * (1.0 - fx) + row[x1] * fx)
+                .collect()
+        };
+        let across: Vec<Vec<f32>> = (0..self.rows).map(grid_row_across).collect();
         let mut fill_gains = |y: usize, gains: &mut [f32]| {
             let (y0, y1, fy) = cell(y, self.rows);
-            let (top, bottom) = (
-                &self.values[y0 * self.columns..][..self.columns],
-                &self.values[y1 * self.columns..][..self.columns],
-            );
-            for ((b, &t), &u) in row_background.iter_mut().zip(top).zip(bottom) {
-                *b = t * (1.0 - fy) + u * fy;
-            }
-            for (g, &(x0, x1, fx)) in gains.iter_mut().zip(&column_cells) {
-                let background = row_background[x0] * (1.0 - fx) + row_background[x1] * fx;
+            let (top, bottom) = (&across[y0], &across[y1]);
+            for ((g, &t), &u) in gains.iter_mut().zip(top).zip(bottom) {
+                let background = t * (1.0 - fy) + u * fy;
                 *g = mean / background.max(1.0 / 65535.0);
             }
         };
@@ -482,14 +485,9 @@ fn scale_rows<T: Copy>(
     out
 }
 
-/// The median of every [`BLOCK`]x[`BLOCK`] block (the upper middle of an even count, as a
-/// selection at `len / 2` gives it), scaled to unit intensity by `1 / full_scale`.
-fn block_medians<T: Copy + Ord + Into<f32>>(
-    pixels: &[T],
-    width: usize,
-    height: usize,
-    full_scale: f32,
-) -> Vec<f32> {
+/// The median sample of every [`BLOCK`]x[`BLOCK`] block (the upper middle of an even count, as
+/// a selection at `len / 2` gives it).
+fn block_medians<T: Copy + Ord + Into<u16>>(pixels: &[T], width: usize, height: usize) -> Vec<u16> {
     let mut block = Vec::with_capacity(BLOCK * BLOCK);
     for_each_block(pixels, width, height, |rows| {
         block.clear();
@@ -497,14 +495,13 @@ fn block_medians<T: Copy + Ord + Into<f32>>(
             block.extend_from_slice(row);
         }
         let mid = block.len() / 2;
-        let median: f32 = (*block.select_nth_unstable(mid).1).into();
-        median / full_scale
+        (*block.select_nth_unstable(mid).1).into()
     })
 }
 
 /// [`block_medians`] for 8-bit samples by counting, several times faster than selection on
 /// blocks of 256 samples.
-fn block_medians_u8(pixels: &[u8], width: usize, height: usize) -> Vec<f32> {
+fn block_medians_u8(pixels: &[u8], width: usize, height: usize) -> Vec<u16> {
     for_each_block(pixels, width, height, |rows| {
         let mut counts = [0u16; 256];
         let mut len = 0;
@@ -517,13 +514,13 @@ fn block_medians_u8(pixels: &[u8], width: usize, height: usize) -> Vec<f32> {
         // The sample of rank len / 2 (0-based), as the selection in `block_medians`.
         let mid = len / 2;
         let mut below = 0;
-        for (value, &count) in counts.iter().enumerate() {
+        for (value, &count) in (0u16..).zip(counts.iter()) {
             below += usize::from(count);
             if below > mid {
-                return value as f32 / 255.0;
+                return value;
             }
         }
-        0.0
+        0
     })
 }
 
@@ -533,11 +530,11 @@ fn for_each_block<T>(
     pixels: &[T],
     width: usize,
     height: usize,
-    mut median_of: impl FnMut(&mut dyn Iterator<Item = &[T]>) -> f32,
-) -> Vec<f32> {
+    mut median_of: impl FnMut(&mut dyn Iterator<Item = &[T]>) -> u16,
+) -> Vec<u16> {
     let columns = width.div_ceil(BLOCK).max(1);
     let rows = height.div_ceil(BLOCK).max(1);
-    let mut medians = vec![0.0f32; columns * rows];
+    let mut medians = vec![0u16; columns * rows];
     if width == 0 || height == 0 {
         return medians;
     }
@@ -672,7 +669,7 @@ mod tests {
                 .collect();
             assert_eq!(
                 block_medians_u8(&pixels, w, h),
-                block_medians(&pixels, w, h, 255.0),
+                block_medians(&pixels, w, h),
                 "{w}x{h}"
             );
         }
