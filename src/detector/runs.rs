@@ -72,19 +72,24 @@ pub(crate) fn connected_runs(
 /// The first index `>= from` where `row` holds `value`. Runs are long, so eight pixels are
 /// tested at once as one word (a `bool` is the byte 0 or 1).
 #[inline]
-fn first_equal(row: &[bool], from: usize, value: bool) -> Option<usize> {
+pub(crate) fn first_equal(row: &[bool], from: usize, value: bool) -> Option<usize> {
     const LOW_BITS: u64 = 0x0101_0101_0101_0101;
-    let mut x = from;
-    while x + 8 <= row.len() {
-        let word = u64::from_le_bytes(std::array::from_fn(|k| u8::from(row[x + k])));
+    let rest = row.get(from..)?;
+    let mut words = rest.chunks_exact(8);
+    for (i, chunk) in words.by_ref().enumerate() {
+        let bytes: [bool; 8] = std::array::from_fn(|k| chunk[k]);
+        let word = u64::from_le_bytes(bytes.map(u8::from));
         // The low bit of each byte is set where the pixel holds `value`.
         let matches = if value { word } else { !word } & LOW_BITS;
         if matches != 0 {
-            return Some(x + matches.trailing_zeros() as usize / 8);
+            return Some(from + 8 * i + matches.trailing_zeros() as usize / 8);
         }
-        x += 8;
     }
-    row[x..].iter().position(|&v| v == value).map(|k| x + k)
+    let tail = words.remainder();
+    let tail_start = from + (rest.len() - tail.len());
+    tail.iter()
+        .position(|&v| v == value)
+        .map(|k| tail_start + k)
 }
 
 fn find(parent: &mut [usize], mut i: usize) -> usize {

@@ -6,6 +6,7 @@
 //! wide separated by a gap `g` have skeleton ends about `w + g` apart, on one line, pointing at
 //! each other. Two different fibers that merely end near each other rarely do both.
 
+use crate::detector::runs::first_equal;
 use crate::detector::Mask;
 
 /// How far apart, beyond one fiber width, two facing ends may be and still be bridged, px.
@@ -109,40 +110,51 @@ fn skeleton_ends(mask: &Mask, skeleton: &Mask, labels: &[u32]) -> Vec<End> {
         out
     };
     let mut ends = Vec::new();
-    for y in 0..h {
-        for x in 0..w {
-            if !skeleton.get(x, y) || neighbours(x, y).len() != 1 {
-                continue;
-            }
-            // Walk inward along the chain of pixels with two neighbours.
-            let (mut previous, mut current) = ([x, y], [x, y]);
-            for _ in 0..DIRECTION_STEPS {
-                let next: Vec<[usize; 2]> = neighbours(current[0], current[1])
-                    .into_iter()
-                    .filter(|&p| p != previous && p != current)
-                    .collect();
-                match next.as_slice() {
-                    [only] => {
-                        previous = current;
-                        current = *only;
-                    }
-                    _ => break,
-                }
-            }
-            let d = [x as f64 - current[0] as f64, y as f64 - current[1] as f64];
-            let len = (d[0] * d[0] + d[1] * d[1]).sqrt();
-            if len < 3.0 {
-                continue;
-            }
-            let outward = [d[0] / len, d[1] / len];
-            let width = width_across(mask, current, outward);
-            ends.push(End {
-                at: [x as f64, y as f64],
-                outward,
-                width,
-                label: labels[y * w + x],
-            });
+    // The skeleton is a sparse fraction of the frame: skip to its pixels a word at a time.
+    let skeleton_pixels = skeleton
+        .data
+        .chunks_exact(w.max(1))
+        .enumerate()
+        .flat_map(|(y, row)| {
+            let mut from = 0;
+            std::iter::from_fn(move || {
+                let x = first_equal(row, from, true)?;
+                from = x + 1;
+                Some((x, y))
+            })
+        });
+    for (x, y) in skeleton_pixels {
+        if neighbours(x, y).len() != 1 {
+            continue;
         }
+        // Walk inward along the chain of pixels with two neighbours.
+        let (mut previous, mut current) = ([x, y], [x, y]);
+        for _ in 0..DIRECTION_STEPS {
+            let next: Vec<[usize; 2]> = neighbours(current[0], current[1])
+                .into_iter()
+                .filter(|&p| p != previous && p != current)
+                .collect();
+            match next.as_slice() {
+                [only] => {
+                    previous = current;
+                    current = *only;
+                }
+                _ => break,
+            }
+        }
+        let d = [x as f64 - current[0] as f64, y as f64 - current[1] as f64];
+        let len = (d[0] * d[0] + d[1] * d[1]).sqrt();
+        if len < 3.0 {
+            continue;
+        }
+        let outward = [d[0] / len, d[1] / len];
+        let width = width_across(mask, current, outward);
+        ends.push(End {
+            at: [x as f64, y as f64],
+            outward,
+            width,
+            label: labels[y * w + x],
+        });
     }
     ends
 }

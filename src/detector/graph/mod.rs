@@ -74,12 +74,13 @@ impl GraphFiber {
 /// ```
 pub fn crop_where(mask: &Mask, bbox: &BoundingBox, keep: impl Fn(usize, usize) -> bool) -> Mask {
     let mut out = Mask::new(bbox.width, bbox.height);
-    for y in 0..bbox.height {
-        for x in 0..bbox.width {
-            let (ix, iy) = (bbox.x + x, bbox.y + y);
-            if ix < mask.width && iy < mask.height && mask.get(ix, iy) && keep(ix, iy) {
-                out.set(x, y, true);
-            }
+    let columns = bbox.x.min(mask.width)..(bbox.x + bbox.width).min(mask.width);
+    let rows = bbox.y.min(mask.height)..(bbox.y + bbox.height).min(mask.height);
+    for (y, iy) in rows.enumerate() {
+        let source = &mask.data[iy * mask.width..][columns.clone()];
+        let target = &mut out.data[y * bbox.width..][..source.len()];
+        for ((t, &s), ix) in target.iter_mut().zip(source).zip(columns.clone()) {
+            *t = s && keep(ix, iy);
         }
     }
     out
@@ -89,12 +90,8 @@ pub fn crop_where(mask: &Mask, bbox: &BoundingBox, keep: impl Fn(usize, usize) -
 /// component's own and not an artefact of where the crop was cut.
 fn padded(mask: &Mask) -> Mask {
     let mut out = Mask::new(mask.width + 2, mask.height + 2);
-    for y in 0..mask.height {
-        for x in 0..mask.width {
-            if mask.get(x, y) {
-                out.set(x + 1, y + 1, true);
-            }
-        }
+    for (y, row) in mask.data.chunks_exact(mask.width.max(1)).enumerate() {
+        out.data[(y + 1) * out.width + 1..][..mask.width].copy_from_slice(row);
     }
     out
 }

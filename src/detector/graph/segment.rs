@@ -455,7 +455,7 @@ impl CoarseBackground {
                 width: w,
                 height: h,
                 pixels: scale_rows(pixels, w, &mut fill_gains, |p, g| {
-                    (f32::from(p) * g + 0.5).min(255.0) as u8
+                    round_to_u8((f32::from(p) * g).min(255.0))
                 }),
             },
             GrayImage::U16 { pixels, .. } => GrayImage::U16 {
@@ -469,6 +469,15 @@ impl CoarseBackground {
     }
 }
 
+/// `value` in `0.0..=255.0` rounded to the nearest integer (ties to even). Adding 1.5 * 2^23
+/// leaves the rounded integer in the low mantissa bits; unlike an `as` cast, whose saturation
+/// the compiler keeps scalar, this vectorizes, and it was most of the flat field's time.
+#[inline]
+fn round_to_u8(value: f32) -> u8 {
+    const ROUND: f32 = 12_582_912.0;
+    ((value.max(0.0) + ROUND).to_bits() & 0xFF) as u8
+}
+
 /// Each `width`-sample row of `pixels` scaled by the gains `fill_gains` writes for that row.
 fn scale_rows<T: Copy>(
     pixels: &[T],
@@ -477,10 +486,12 @@ fn scale_rows<T: Copy>(
     scale: impl Fn(T, f32) -> T,
 ) -> Vec<T> {
     let mut gains = vec![0.0f32; width];
-    let mut out = Vec::with_capacity(pixels.len());
-    for (y, row) in pixels.chunks_exact(width.max(1)).enumerate() {
+    let mut out = pixels.to_vec();
+    for (y, row) in out.chunks_exact_mut(width.max(1)).enumerate() {
         fill_gains(y, &mut gains);
-        out.extend(row.iter().zip(&gains).map(|(&p, &g)| scale(p, g)));
+        for (p, &g) in row.iter_mut().zip(&gains) {
+            *p = scale(*p, g);
+        }
     }
     out
 }
