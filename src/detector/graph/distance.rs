@@ -102,10 +102,19 @@ pub fn squared_euclidean_distance(mask: &Mask) -> Vec<f64> {
     let mut out = vec![0.0; width.max(height)];
     for y in 0..height {
         let row = &mut grid[y * width..(y + 1) * width];
-        if !near_background_transform(row, &mut out[..width]) {
-            envelope.transform(row, &mut out[..width]);
+        // Zeros stay zero, and the minimum for a pixel between the row's first and last
+        // nonzero samples is reached no farther out than the zero just beyond them: in a
+        // slanted fiber's bounding box that span is a short part of the row.
+        let Some(first) = row.iter().position(|&v| v != 0.0) else {
+            continue;
+        };
+        let last = row.iter().rposition(|&v| v != 0.0).unwrap_or(first);
+        let span = first.saturating_sub(1)..(last + 2).min(width);
+        let (row, out) = (&mut row[span.clone()], &mut out[..span.len()]);
+        if !near_background_transform(row, out) {
+            envelope.transform(row, out);
         }
-        row.copy_from_slice(&out[..width]);
+        row.copy_from_slice(out);
     }
     grid
 }
