@@ -367,24 +367,10 @@ impl CoarseBackground {
         };
         let columns = image.width().div_ceil(BLOCK).max(1);
         let rows = image.height().div_ceil(BLOCK).max(1);
-        let half = GRID_WINDOW as isize / 2;
-        let mut values = vec![0.0f32; columns * rows];
-        let mut window = Vec::with_capacity(GRID_WINDOW * GRID_WINDOW);
-        for gy in 0..rows as isize {
-            let window_rows =
-                (gy - half).max(0) as usize..=(gy + half).min(rows as isize - 1) as usize;
-            for gx in 0..columns as isize {
-                let window_columns =
-                    (gx - half).max(0) as usize..=(gx + half).min(columns as isize - 1) as usize;
-                window.clear();
-                for y in window_rows.clone() {
-                    window.extend_from_slice(&block_medians[y * columns..][window_columns.clone()]);
-                }
-                let mid = window.len() / 2;
-                values[gy as usize * columns + gx as usize] =
-                    f32::from(*window.select_nth_unstable(mid).1) / full_scale;
-            }
-        }
+        let values = window_medians(&block_medians, columns, rows, GRID_WINDOW / 2)
+            .into_iter()
+            .map(|median| f32::from(median) / full_scale)
+            .collect();
         CoarseBackground {
             columns,
             rows,
@@ -494,6 +480,70 @@ fn scale_rows<T: Copy>(
         }
     }
     out
+}
+
+/// The median (at rank `len / 2`, as a selection gives it) of every `(2 half + 1)`-square
+/// window of the `columns` x `rows` grid `values`, windows clipped at the edges.
+///
+/// Huang's running histogram: along a grid row the window gains one column and loses one, and
+/// the median moves from where it was by the few ranks that changed. The histogram is over
+/// the ranks of the grid's distinct values, so 16-bit samples cost no more than 8-bit ones.
+fn window_medians(values: &[u16], columns: usize, rows: usize, half: usize) -> Vec<u16> {
+    let mut distinct = values.to_vec();
+    distinct.sort_unstable();
+    distinct.dedup();
+    let ranks: Vec<usize> = values
+        .iter()
+        .map(|v| distinct.partition_point(|d| d < v))
+        .collect();
+    let mut counts = vec![0usize; distinct.len()];
+    let mut medians = Vec::with_capacity(values.len());
+    for gy in 0..rows {
+        let window_rows = gy.saturating_sub(half)..(gy + half + 1).min(rows);
+        let ranks = &ranks;
+        let column = |gx: usize| window_rows.clone().map(move |y| ranks[y * columns + gx]);
+        // The running median `median` with `below` window values of smaller rank.
+        let (mut median, mut below, mut len) = (0usize, 0usize, 0usize);
+        for gx in 0..half.min(columns) {
+            for r in column(gx) {
+                counts[r] += 1;
+                len += 1;
+                below += usize::from(r < median);
+            }
+        }
+        for gx in 0..columns {
+            if gx + half < columns {
+                for r in column(gx + half) {
+                    counts[r] += 1;
+                    len += 1;
+                    below += usize::from(r < median);
+                }
+            }
+            if gx > half {
+                for r in column(gx - half - 1) {
+                    counts[r] -= 1;
+                    len -= 1;
+                    below -= usize::from(r < median);
+                }
+            }
+            let mid = len / 2;
+            while below > mid {
+                median -= 1;
+                below -= counts[median];
+            }
+            while below + counts[median] <= mid {
+                below += counts[median];
+                median += 1;
+            }
+            medians.push(distinct[median]);
+        }
+        for gx in columns.saturating_sub(half + 1)..columns {
+            for r in column(gx) {
+                counts[r] -= 1;
+            }
+        }
+    }
+    medians
 }
 
 /// The median sample of every [`BLOCK`]x[`BLOCK`] block (the upper middle of an even count, as
@@ -666,6 +716,43 @@ mod tests {
         // Uncorrected, the dim side is taken with the bar (or the bar is lost in it).
         let whole_bar = s.segmentation.info().len() == 1 && s.segmentation.mask.count() == 240 * 8;
         assert!(!whole_bar);
+    }
+
+    #[test]
+    fn running_window_medians_equal_selected_ones() {
+        let mut state = 5u32;
+        for (columns, rows, half, spread) in [
+            (13usize, 9usize, 4usize, 7u32),
+            (1, 1, 4, 3),
+            (5, 12, 2, 60_000),
+            (20, 3, 0, 256),
+            (9, 9, 6, 2),
+        ] {
+            let values: Vec<u16> = (0..columns * rows)
+                .map(|_| {
+                    state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                    ((state >> 8) % spread) as u16
+                })
+                .collect();
+            let mut expected = Vec::new();
+            for gy in 0..rows {
+                for gx in 0..columns {
+                    let mut window: Vec<u16> = (gy.saturating_sub(half)..(gy + half + 1).min(rows))
+                        .flat_map(|y| {
+                            let row = &values[y * columns..][..columns];
+                            row[gx.saturating_sub(half)..(gx + half + 1).min(columns)].to_vec()
+                        })
+                        .collect();
+                    let mid = window.len() / 2;
+                    expected.push(*window.select_nth_unstable(mid).1);
+                }
+            }
+            assert_eq!(
+                window_medians(&values, columns, rows, half),
+                expected,
+                "{columns}x{rows} half {half}"
+            );
+        }
     }
 
     #[test]
