@@ -31,7 +31,8 @@
         tip_trim_widths: 0.5
         # Widths of centreline the end tangent is fitted over (at least 3 px).
         tangent_fit_widths: 1.5
-        # A tip is extended by at most this many widths plus 2 px.
+        # A tip is extended to the mask edge by at most this many widths plus 2 px,
+        # and from there into a faint tip by at most this many widths again.
         max_tip_extension_widths: 1.5
         # A branch at least this many widths long is a strand (for entanglement).
         strand_min_widths: 2.5

@@ -57,7 +57,8 @@ pub struct GraphParams {
     /// The end tangent for tip extension is fitted over this many widths of centreline
     /// (at least 3 px). Default `1.5`.
     pub tangent_fit_widths: f64,
-    /// A tip is extended by at most this many widths plus 2 px. Default `1.5`.
+    /// A tip is extended to the mask's edge by at most this many widths plus 2 px, and from
+    /// there into a faint tip by at most this many widths again. Default `1.5`.
     pub max_tip_extension_widths: f64,
     /// A branch counts as a strand of a fiber for entanglement when it is at least this many
     /// widths long (shorter ones are tails). Default `2.5`.

@@ -3,6 +3,7 @@
 //! sections after it). Selected by `method: graph`.
 
 use super::bridge::bridge_cracks;
+use super::faint_tip::GreyLevels;
 use super::segment::segment_graph;
 use super::{analyse_component, crop_where};
 use crate::detector::components::Components;
@@ -46,10 +47,21 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
         ..config.clone()
     };
     let config = &segmentation_config;
-    let segmentation = if config.graph.hysteresis_weak_fraction > 0.0 {
-        super::hysteresis::segment_hysteresis(image, config, config.graph.hysteresis_weak_fraction)
+    // The grey levels faint tips are followed in: those of the segmentation's own image.
+    let (segmentation, levels) = if config.graph.hysteresis_weak_fraction > 0.0 {
+        let weak = config.graph.hysteresis_weak_fraction;
+        (
+            super::hysteresis::segment_hysteresis(image, config, weak),
+            None,
+        )
     } else {
-        segment_graph(image, config).segmentation
+        let graph = segment_graph(image, config);
+        let levels = (
+            graph.corrected_image,
+            f64::from(graph.background),
+            f64::from(graph.noise_sigma),
+        );
+        (graph.segmentation, Some(levels))
     };
     let mut segmentation = segmentation;
     let mut skeleton = thin(&segmentation.mask);
@@ -64,6 +76,14 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
         }
     }
     let components = &segmentation.components;
+    let grey = levels
+        .as_ref()
+        .map(|(corrected, background, sigma)| GreyLevels {
+            image: corrected.as_ref().unwrap_or(image),
+            background: *background,
+            sigma: *sigma,
+            polarity: segmentation.polarity,
+        });
     let params = config.graph.in_pixels(config.meters_per_pixel);
     let min_length_px = config.graph.shortest_fiber_px(config.meters_per_pixel);
     let mut fibers = Vec::new();
@@ -81,6 +101,7 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
             &component_skeleton,
             origin,
             &segmentation.mask,
+            grey.as_ref(),
             &params,
         );
         for graph_fiber in found {

@@ -6,6 +6,7 @@ pub mod bridge;
 pub mod detect;
 pub mod distance;
 pub mod entangle;
+pub mod faint_tip;
 pub mod geodesic;
 pub mod hysteresis;
 pub mod measure;
@@ -18,6 +19,7 @@ use crate::detector::{
     BoundingBox, Fiber, FiberFlag, FiberMeasurements, GraphParams, GraspPoint, Mask,
 };
 use distance::DistanceMap;
+use faint_tip::GreyLevels;
 use geodesic::GeodesicPath;
 use skeleton_graph::SkeletonGraph;
 
@@ -96,6 +98,15 @@ fn padded(mask: &Mask) -> Mask {
     out
 }
 
+/// What lies around a component: every object of the image (for clearances, the border and
+/// where a faint tip meets another object) and, when known, the grey levels faint tips are
+/// followed in.
+#[derive(Clone, Copy)]
+struct Surroundings<'a> {
+    all_objects: &'a Mask,
+    grey: Option<&'a GreyLevels<'a>>,
+}
+
 /// A centreline to report: pixels of the padded crop, and whether each end stops at a junction
 /// (on another fiber) and so is not extended.
 struct Trace {
@@ -137,7 +148,8 @@ struct Trace {
 /// ]);
 /// let mut image = Mask::new(20, 20);
 /// for y in 0..7 { for x in 0..11 { image.set(x + 4, y + 5, fiber.get(x, y)); } }
-/// let fibers = analyse_component(&fiber, &skeleton, [4, 5], &image, &GraphParams::default());
+/// let params = GraphParams::default();
+/// let fibers = analyse_component(&fiber, &skeleton, [4, 5], &image, None, &params);
 /// assert_eq!(fibers.len(), 1);
 /// // Both ends are the arm tips, extended to the top edge (y = 5 - 0.5), not the PCA extremes.
 /// let [a, b] = fibers[0].ends_px;
@@ -149,6 +161,7 @@ pub fn analyse_component(
     skeleton: &Mask,
     origin: [usize; 2],
     all_objects: &Mask,
+    grey: Option<&GreyLevels>,
     params: &GraphParams,
 ) -> Vec<GraphFiber> {
     let comp = padded(component);
@@ -214,7 +227,15 @@ pub fn analyse_component(
     traces
         .into_iter()
         .map(|trace| {
-            let fiber = describe(&trace, &comp, &distance, offset, all_objects, &own, params);
+            let fiber = describe(
+                &trace,
+                &comp,
+                &distance,
+                offset,
+                Surroundings { all_objects, grey },
+                &own,
+                params,
+            );
             let mut flags = Vec::new();
             if verdict.entangled() {
                 flags.push(FiberFlag::Entangled);
@@ -379,10 +400,11 @@ fn describe(
     comp: &Mask,
     distance: &DistanceMap,
     offset: [f64; 2],
-    all_objects: &Mask,
+    surroundings: Surroundings,
     own: &impl Fn(usize, usize) -> bool,
     params: &GraphParams,
 ) -> GraphFiber {
+    let Surroundings { all_objects, grey } = surroundings;
     let all_widths: Vec<f64> = trace
         .pixels
         .iter()
@@ -428,7 +450,37 @@ fn describe(
         } else {
             pixels.iter().rev().copied().collect()
         };
-        tip::extend_tip(comp, &inward, fit, reach, width).tip
+        let at_mask_edge = tip::extend_tip(comp, &inward, fit, reach, width);
+        match grey {
+            Some(grey) if at_mask_edge.direction != [0.0, 0.0] => {
+                let tip = at_mask_edge.tip;
+                let faint_reach = params.max_tip_extension_widths * width;
+                let image_at = |p: [f64; 2]| [p[0] + offset[0], p[1] + offset[1]];
+                let mut body: Vec<f64> = inward
+                    .iter()
+                    .take(fit.ceil() as usize)
+                    .filter_map(|p| {
+                        let q = image_at(as_f64(*p));
+                        grey.contrast(q[0], q[1])
+                    })
+                    .collect();
+                body.sort_by(f64::total_cmp);
+                let body_contrast = body.get(body.len() / 2).copied().unwrap_or(0.0);
+                let is_other_object = |x: isize, y: isize| {
+                    all_objects.get_padded(x, y)
+                        && !(x >= 0 && y >= 0 && own(x as usize, y as usize))
+                };
+                let end = grey.continue_tip(
+                    image_at(tip),
+                    at_mask_edge.direction,
+                    body_contrast,
+                    faint_reach,
+                    is_other_object,
+                );
+                [end[0] - offset[0], end[1] - offset[1]]
+            }
+            _ => at_mask_edge.tip,
+        }
     };
     let (tip0, tip1) = (extend(true), extend(false));
 

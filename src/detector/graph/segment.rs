@@ -53,6 +53,12 @@ pub struct GraphSegmentation {
     pub corrected: bool,
     /// Whether the fibers were found as faint ones (noise-aware hysteresis) instead of by Otsu.
     pub faint: bool,
+    /// The flat-field corrected image the fibers were found in, when it was corrected.
+    pub corrected_image: Option<GrayImage>,
+    /// Background level of the image the fibers were found in, unit intensity.
+    pub background: f32,
+    /// Noise deviation of that background, unit intensity.
+    pub noise_sigma: f32,
 }
 
 /// Segments `image` for the graph method; see the module documentation. An explicit
@@ -126,6 +132,12 @@ pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegment
         unevenness,
         corrected,
         faint,
+        background: noise.median,
+        noise_sigma: noise.sigma,
+        corrected_image: match corrected_image {
+            Cow::Owned(image) => Some(image),
+            Cow::Borrowed(_) => None,
+        },
     }
 }
 

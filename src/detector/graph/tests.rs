@@ -91,6 +91,7 @@ fn analyse(d: &Drawn) -> Vec<GraphFiber> {
         &d.skeleton,
         [0, 0],
         &d.mask,
+        None,
         &GraphParams::default(),
     )
 }
@@ -345,6 +346,7 @@ fn a_neighbour_near_one_end_blocks_only_that_grasp_point() {
         &d.skeleton,
         [0, 0],
         &objects,
+        None,
         &GraphParams::default(),
     );
     let f = &fibers[0];
@@ -375,7 +377,14 @@ fn crops_give_the_same_fibers_as_the_full_image() {
     };
     let crop = crop_where(&d.mask, &bbox, |_, _| true);
     let skel = crop_where(&d.skeleton, &bbox, |_, _| true);
-    let cropped = analyse_component(&crop, &skel, [20, 30], &d.mask, &GraphParams::default());
+    let cropped = analyse_component(
+        &crop,
+        &skel,
+        [20, 30],
+        &d.mask,
+        None,
+        &GraphParams::default(),
+    );
     assert_eq!(full.len(), cropped.len());
     for (a, b) in full.iter().zip(&cropped) {
         // Coordinates are shifted by the crop origin and back: equal up to rounding.
@@ -398,7 +407,14 @@ mod with_thinning {
 
     fn analyse_thinned(d: &Drawn) -> Vec<GraphFiber> {
         let skeleton = thin(&d.mask);
-        analyse_component(&d.mask, &skeleton, [0, 0], &d.mask, &GraphParams::default())
+        analyse_component(
+            &d.mask,
+            &skeleton,
+            [0, 0],
+            &d.mask,
+            None,
+            &GraphParams::default(),
+        )
     }
 
     #[test]
