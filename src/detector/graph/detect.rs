@@ -9,7 +9,7 @@ use super::{analyse_component, crop_where};
 use crate::detector::components::Components;
 use crate::detector::fill_holes::fill_holes;
 use crate::detector::thinning::thin;
-use crate::detector::{Detection, DetectorConfig, Fiber, FiberFlag, GrayImage, Polarity};
+use crate::detector::{Detection, DetectorConfig, Fiber, FiberFlag, GrayImage, Mask, Polarity};
 
 /// Finds the fibers in `image` with the graph method: segmentation and thinning as the paper
 /// does them, then per component the pruned skeleton graph, its longest geodesic path (or the
@@ -70,9 +70,10 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
         if bridge_cracks(&mut mask, &skeleton, &segmentation.components.labels) > 0 {
             let components =
                 Components::label(&fill_holes(&mask)).into_filtered(config.min_object_pixels, 0.0);
-            segmentation.mask = components.mask();
+            let joined = components.mask();
+            skeleton = rethin_changed(skeleton, &segmentation.mask, &joined, &components);
+            segmentation.mask = joined;
             segmentation.components = components;
-            skeleton = thin(&segmentation.mask);
         }
     }
     let components = &segmentation.components;
@@ -131,6 +132,49 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
     }
 }
 
+/// The skeleton of `after` from the skeleton of `before`: the objects that bridging changed
+/// are thinned again, each in its own bounding box, and the others keep their skeleton.
+/// Thinning looks no further than a pixel's 8 neighbours, and distinct objects never touch, so
+/// this is the skeleton thinning the whole of `after` gives, at the cost of the joined fibers
+/// only.
+fn rethin_changed(
+    mut skeleton: Mask,
+    before: &Mask,
+    after: &Mask,
+    components: &Components,
+) -> Mask {
+    let mut changed = vec![false; components.info.len() + 1];
+    for ((s, &b), (&a, &label)) in skeleton
+        .data
+        .iter_mut()
+        .zip(&before.data)
+        .zip(after.data.iter().zip(&components.labels))
+    {
+        if a != b {
+            changed[label as usize] = true;
+        }
+        // Pixels of objects filtered out after bridging leave the skeleton with them.
+        *s &= a;
+    }
+    for (k, info) in components.info.iter().enumerate() {
+        let label = k as u32 + 1;
+        if !changed[label as usize] {
+            continue;
+        }
+        let is_label = |x: usize, y: usize| components.labels[y * components.width + x] == label;
+        let thinned = thin(&crop_where(after, &info.bbox, is_label));
+        for y in 0..info.bbox.height {
+            for x in 0..info.bbox.width {
+                let (ix, iy) = (info.bbox.x + x, info.bbox.y + y);
+                if is_label(ix, iy) {
+                    skeleton.set(ix, iy, thinned.get(x, y));
+                }
+            }
+        }
+    }
+    skeleton
+}
+
 /// An upper bound of the contour length of any fiber found in a component, px: a centreline of
 /// skeleton pixels (at most the component's, each step at most sqrt 2 long) and a tip
 /// extension at each end that stays inside the bounding box. Components below the minimum
@@ -171,6 +215,36 @@ mod tests {
             }
         }
         GrayImage::from_u8(w, h, pixels).unwrap()
+    }
+
+    #[test]
+    fn rethinning_the_bridged_objects_equals_thinning_the_whole_mask() {
+        // Two bars cut by cracks, and a third uncut one with a hole that filling closes.
+        let mut mask = Mask::new(90, 40);
+        for y in 5..10 {
+            for x in (5..38).chain(40..85) {
+                mask.set(x, y, true);
+            }
+        }
+        for y in 15..22 {
+            for x in (5..50).chain(52..85) {
+                mask.set(x, y, true);
+            }
+        }
+        for y in 28..35 {
+            for x in 5..85 {
+                mask.set(x, y, y != 31 || !(60..64).contains(&x));
+            }
+        }
+        let labels = Components::label(&mask).labels;
+        let skeleton = thin(&mask);
+        let mut bridged = mask.clone();
+        assert_eq!(bridge_cracks(&mut bridged, &skeleton, &labels), 2);
+        let components = Components::label(&fill_holes(&bridged)).into_filtered(5, 0.0);
+        let after = components.mask();
+        assert_ne!(after, bridged, "filling closed the hole");
+        let rethinned = rethin_changed(skeleton, &mask, &after, &components);
+        assert_eq!(rethinned, thin(&after));
     }
 
     #[test]
