@@ -61,13 +61,24 @@ impl GreyLevels<'_> {
     }
 
     /// The fiber-side contrast at `(x, y)`, in noise deviations.
-    pub fn contrast(&self, x: f64, y: f64) -> Option<f64> {
+    fn contrast(&self, x: f64, y: f64) -> Option<f64> {
         let v = self.intensity(x, y)?;
         let towards_fiber = match self.polarity {
             Polarity::Light => v - self.background,
             _ => self.background - v,
         };
         Some(towards_fiber / self.sigma.max(1e-6))
+    }
+
+    /// The median fiber-side contrast at `points` (image pixels), in noise deviations; 0 when
+    /// none lies in the image.
+    pub fn median_contrast(&self, points: impl IntoIterator<Item = [f64; 2]>) -> f64 {
+        let mut contrasts: Vec<f64> = points
+            .into_iter()
+            .filter_map(|p| self.contrast(p[0], p[1]))
+            .collect();
+        contrasts.sort_by(f64::total_cmp);
+        contrasts.get(contrasts.len() / 2).copied().unwrap_or(0.0)
     }
 
     /// `tip` (image pixels, on the edge of the fiber's mask) carried on along the unit

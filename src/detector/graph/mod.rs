@@ -456,16 +456,8 @@ fn describe(
                 let tip = at_mask_edge.tip;
                 let faint_reach = params.max_tip_extension_widths * width;
                 let image_at = |p: [f64; 2]| [p[0] + offset[0], p[1] + offset[1]];
-                let mut body: Vec<f64> = inward
-                    .iter()
-                    .take(fit.ceil() as usize)
-                    .filter_map(|p| {
-                        let q = image_at(as_f64(*p));
-                        grey.contrast(q[0], q[1])
-                    })
-                    .collect();
-                body.sort_by(f64::total_cmp);
-                let body_contrast = body.get(body.len() / 2).copied().unwrap_or(0.0);
+                let body = inward.iter().take(fit.ceil() as usize);
+                let body_contrast = grey.median_contrast(body.map(|&p| image_at(as_f64(p))));
                 let is_other_object = |x: isize, y: isize| {
                     all_objects.get_padded(x, y)
                         && !(x >= 0 && y >= 0 && own(x as usize, y as usize))
