@@ -49,16 +49,22 @@ pub struct GraphSegmentation {
     pub segmentation: Segmentation,
     /// Relative range `(max - min) / max` of the coarse background estimate.
     pub unevenness: f64,
-    /// Whether the image was flat-field corrected (automatically or by `median_window`).
-    pub corrected: bool,
     /// Whether the fibers were found as faint ones (noise-aware hysteresis) instead of by Otsu.
     pub faint: bool,
-    /// The flat-field corrected image the fibers were found in, when it was corrected.
+    /// The flat-field corrected image the fibers were found in, when it was corrected
+    /// (automatically or by `median_window`).
     pub corrected_image: Option<GrayImage>,
     /// Background level of the image the fibers were found in, unit intensity.
     pub background: f32,
     /// Noise deviation of that background, unit intensity.
     pub noise_sigma: f32,
+}
+
+impl GraphSegmentation {
+    /// Whether the image was flat-field corrected (automatically or by `median_window`).
+    pub fn corrected(&self) -> bool {
+        self.corrected_image.is_some()
+    }
 }
 
 /// Segments `image` for the graph method; see the module documentation. An explicit
@@ -89,18 +95,18 @@ pub struct GraphSegmentation {
 /// ```
 pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegmentation {
     let params = &config.graph;
-    let (corrected_image, unevenness, corrected) = if config.median_window > 1 {
-        (background_corrected(image, config), 0.0, true)
+    let (corrected_image, unevenness) = if config.median_window > 1 {
+        (background_corrected(image, config), 0.0)
     } else if params.auto_background {
         let grid = CoarseBackground::estimate(image);
         let unevenness = grid.unevenness();
         if unevenness > params.uneven_lighting_threshold {
-            (Cow::Owned(grid.flatten(image)), unevenness, true)
+            (Cow::Owned(grid.flatten(image)), unevenness)
         } else {
-            (Cow::Borrowed(image), unevenness, false)
+            (Cow::Borrowed(image), unevenness)
         }
     } else {
-        (Cow::Borrowed(image), 0.0, false)
+        (Cow::Borrowed(image), 0.0)
     };
     let input = &corrected_image;
     let noise = NoiseLevel::of_image(input);
@@ -130,7 +136,6 @@ pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegment
             polarity,
         },
         unevenness,
-        corrected,
         faint,
         background: noise.median,
         noise_sigma: noise.sigma,
@@ -645,7 +650,7 @@ mod tests {
     #[test]
     fn even_lighting_is_left_alone() {
         let s = segment_graph(&ramp_with_bar(0.0, 0.5), &DetectorConfig::default());
-        assert!(!s.corrected);
+        assert!(!s.corrected());
         assert!(s.unevenness < 0.01, "{}", s.unevenness);
         assert!(!s.faint);
         assert_eq!(s.segmentation.info().len(), 1);
@@ -655,7 +660,7 @@ mod tests {
     fn a_steep_ramp_is_corrected_and_the_bar_found_whole() {
         // With 60 % fall-off the dim right side is darker than the bar on the left.
         let s = segment_graph(&ramp_with_bar(0.6, 0.4), &DetectorConfig::default());
-        assert!(s.corrected);
+        assert!(s.corrected());
         assert!(s.unevenness > 0.4, "{}", s.unevenness);
         assert_eq!(s.segmentation.info().len(), 1);
         let bar = &s.segmentation.info()[0];
@@ -724,7 +729,7 @@ mod tests {
         let mut config = DetectorConfig::default();
         config.graph.auto_background = false;
         let s = segment_graph(&ramp_with_bar(0.6, 0.4), &config);
-        assert!(!s.corrected);
+        assert!(!s.corrected());
         // Uncorrected, the dim side is taken with the bar (or the bar is lost in it).
         let whole_bar = s.segmentation.info().len() == 1 && s.segmentation.mask.count() == 240 * 8;
         assert!(!whole_bar);
