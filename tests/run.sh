@@ -10,6 +10,10 @@ if ! command -v cargo >/dev/null; then
     exit 1
 fi
 
+# The build needs about 2 GB of disk; say how much there is, so a full disk
+# shows up in the log before the compiler's own error.
+df -h . | tail -n 1 | awk '{print "disk free at " $6 ": " $4}'
+
 bash tests/support/setup_python_env.sh
 
 cargo fmt --check
