@@ -10,8 +10,8 @@ if ! command -v cargo >/dev/null; then
     exit 1
 fi
 
-# The build needs about 2 GB of disk; say how much there is, so a full disk
-# shows up in the log before the compiler's own error.
+# A fresh clone needs about 1.5 GB of disk (venv 0.4, target 0.9); say how much
+# there is, so a full disk shows up in the log before the compiler's own error.
 df -h . | tail -n 1 | awk '{print "disk free at " $6 ": " $4}'
 
 bash tests/support/setup_python_env.sh
