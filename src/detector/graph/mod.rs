@@ -394,6 +394,11 @@ fn fibril_free_range(
     }
 }
 
+/// The longest cut face, in fiber widths, a border end is moved to the middle of: a fiber
+/// crossing the border at under 15 degrees, whose face runs along the border for more than about
+/// four widths, lies along the border rather than leaving through it.
+const MAX_CUT_FACE_WIDTHS: f64 = 4.0;
+
 /// Ends, measurements and grasp points of one centreline (flags are the caller's).
 fn describe(
     trace: &Trace,
@@ -435,6 +440,9 @@ fn describe(
     let fit = (params.tangent_fit_widths * width).max(3.0);
     let reach = params.max_tip_extension_widths * width + 2.0 + trim;
     let as_f64 = |p: [usize; 2]| [p[0] as f64, p[1] as f64];
+    let frame = [all_objects.width, all_objects.height];
+    // From the component's crop to image coordinates.
+    let shift = |p: [f64; 2]| [p[0] + offset[0], p[1] + offset[1]];
     let extend = |from_start: bool| -> [f64; 2] {
         let k = if from_start { 0 } else { 1 };
         let end = if from_start {
@@ -451,19 +459,17 @@ fn describe(
             pixels.iter().rev().copied().collect()
         };
         let at_mask_edge = tip::extend_tip(comp, &inward, fit, reach, width);
-        match grey {
+        let found = match grey {
             Some(grey) if at_mask_edge.direction != [0.0, 0.0] => {
-                let tip = at_mask_edge.tip;
                 let faint_reach = params.max_tip_extension_widths * width;
-                let image_at = |p: [f64; 2]| [p[0] + offset[0], p[1] + offset[1]];
                 let body = inward.iter().take(fit.ceil() as usize);
-                let body_contrast = grey.median_contrast(body.map(|&p| image_at(as_f64(p))));
+                let body_contrast = grey.median_contrast(body.map(|&p| shift(as_f64(p))));
                 let is_other_object = |x: isize, y: isize| {
                     all_objects.get_padded(x, y)
                         && !(x >= 0 && y >= 0 && own(x as usize, y as usize))
                 };
                 let end = grey.continue_tip(
-                    image_at(tip),
+                    shift(at_mask_edge.tip),
                     at_mask_edge.direction,
                     body_contrast,
                     faint_reach,
@@ -472,12 +478,22 @@ fn describe(
                 [end[0] - offset[0], end[1] - offset[1]]
             }
             _ => at_mask_edge.tip,
+        };
+        let cut_face = tip::border_cut_centre(
+            shift(found),
+            frame,
+            params.border_margin_px,
+            MAX_CUT_FACE_WIDTHS * width,
+            own,
+        );
+        match cut_face {
+            Some(p) => [p[0] - offset[0], p[1] - offset[1]],
+            None => found,
         }
     };
     let (tip0, tip1) = (extend(true), extend(false));
 
     // Polyline in image coordinates: tip, centreline pixels, tip.
-    let shift = |p: [f64; 2]| [p[0] + offset[0], p[1] + offset[1]];
     let mut polyline: Vec<[f64; 2]> = Vec::with_capacity(pixels.len() + 2);
     let mut width_at: Vec<(usize, f64)> = Vec::with_capacity(pixels.len());
     let first = as_f64(pixels[0]);
@@ -494,11 +510,7 @@ fn describe(
     }
     let ends_px = [shift(tip0), shift(tip1)];
 
-    let (w, h) = (all_objects.width as f64, all_objects.height as f64);
-    let at_border = |p: [f64; 2]| {
-        let m = params.border_margin_px;
-        p[0] + 0.5 <= m || p[1] + 0.5 <= m || w - 0.5 - p[0] <= m || h - 0.5 - p[1] <= m
-    };
+    let at_border = |p: [f64; 2]| tip::near_frame_edge(p, frame, params.border_margin_px);
     let border_ends = if trace.closed {
         [false, false]
     } else {

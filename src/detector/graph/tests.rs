@@ -335,6 +335,31 @@ fn fiber_cut_by_the_border_marks_that_end() {
 }
 
 #[test]
+fn an_oblique_cut_ends_where_the_axis_leaves_the_frame() {
+    // 9 px wide, leaving through the top edge at 35 degrees to it: the cut face there is 16 px
+    // long, and its corners lie 6.4 px either side of where the axis crosses y = 0.
+    let angle = 35f64.to_radians();
+    let crossing = [40.0, 0.0];
+    let inside = [crossing[0] + 80.0 * angle.cos(), 80.0 * angle.sin()];
+    let outside = [crossing[0] - 20.0 * angle.cos(), -20.0 * angle.sin()];
+    let d = draw(140, 70, &[(&[outside, inside], 4.5)]);
+    let fibers = analyse(&d);
+    assert_eq!(fibers.len(), 1);
+    let f = &fibers[0];
+    let k = if f.ends_px[0][1] < f.ends_px[1][1] {
+        0
+    } else {
+        1
+    };
+    assert!(
+        f.border_ends[k] && !f.border_ends[1 - k],
+        "{:?}",
+        f.border_ends
+    );
+    assert!(dist(f.ends_px[k], crossing) < 1.0, "{:?}", f.ends_px);
+}
+
+#[test]
 fn a_neighbour_near_one_end_blocks_only_that_grasp_point() {
     let line = [[10.0, 30.0], [110.0, 30.0]];
     let d = draw(130, 60, &[(&line, 3.5)]);

@@ -217,6 +217,103 @@ pub fn extend_tip(
     }
 }
 
+/// How far `value` lies inside the frame's outer edge, which is half a pixel beyond the centre
+/// `edge` of the outermost pixels, on the side `outward` (-1 or 1) points to.
+fn depth_inside(value: f64, edge: f64, outward: f64) -> f64 {
+    (edge - value) * outward + 0.5
+}
+
+/// Whether `p` lies within `margin` of the outer edge of an image of `size` `[width, height]`:
+/// an end there is where the border cut the fiber.
+pub fn near_frame_edge(p: [f64; 2], size: [usize; 2], margin: f64) -> bool {
+    (0..2).any(|axis| {
+        let last = size[axis] as f64 - 1.0;
+        depth_inside(p[axis], 0.0, -1.0) <= margin || depth_inside(p[axis], last, 1.0) <= margin
+    })
+}
+
+/// Where a fiber cut by the image border leaves the frame: the middle of its cut face, the run
+/// of the fiber's pixels along the outermost pixel row or column that `tip` lies within `margin`
+/// of. Such a fiber has no tip in the image. Its cut face is a width divided by the sine of the
+/// crossing angle long, so the face's far corner, which [`end_face_centre`] finds, lies up to a
+/// width beside the axis, and the tangent of a thinned end bends towards that corner too; the
+/// face's middle is where a straight fiber's axis crosses. `size` is the image's
+/// `[width, height]`, `is_fiber` tells the fiber's pixels in image coordinates. `None` when `tip`
+/// is not that close to the frame's edge, none of the fiber's pixels on that edge lie within
+/// `max_run` of it, or the run is longer than `max_run` (a fiber lying along the border, whose
+/// face is no cut).
+///
+/// ```
+/// use fiber_ends::detector::graph::tip::border_cut_centre;
+///
+/// // A band 7 px wide leaving through the top edge at 45 degrees covers x in 20..=29 there;
+/// // the end face search found its corner at x = 29.
+/// let band = |x: usize, y: usize| {
+///     let across = (x as f64 - y as f64 - 24.5) / std::f64::consts::SQRT_2;
+///     across.abs() <= 3.5
+/// };
+/// let end = border_cut_centre([29.0, 0.0], [100, 100], 2.0, 30.0, band);
+/// assert_eq!(end, Some([24.5, 0.0]));
+/// // An end in the middle of the image is not moved.
+/// assert_eq!(border_cut_centre([50.0, 50.0], [100, 100], 2.0, 30.0, band), None);
+/// ```
+pub fn border_cut_centre(
+    tip: [f64; 2],
+    size: [usize; 2],
+    margin: f64,
+    max_run: f64,
+    is_fiber: impl Fn(usize, usize) -> bool,
+) -> Option<[f64; 2]> {
+    if size[0] == 0 || size[1] == 0 {
+        return None;
+    }
+    let mut best: Option<(f64, [f64; 2])> = None;
+    for axis in 0..2 {
+        let along = 1 - axis;
+        let last = size[axis] - 1;
+        for (edge, outward) in [(0, -1.0), (last, 1.0)] {
+            let depth = depth_inside(tip[axis], edge as f64, outward);
+            if depth > margin || best.is_some_and(|(d, _)| d <= depth) {
+                continue;
+            }
+            let at = |i: usize| {
+                let mut p = [0; 2];
+                p[axis] = edge;
+                p[along] = i;
+                is_fiber(p[0], p[1])
+            };
+            let n = size[along];
+            let from = tip[along].round().clamp(0.0, (n - 1) as f64) as usize;
+            let limit = max_run.max(0.0) as usize;
+            // The fiber's pixel on the edge nearest the tip, then its run both ways.
+            let Some(seed) = (0..=limit).find_map(|k| {
+                [from.checked_sub(k), Some(from + k).filter(|&i| i < n)]
+                    .into_iter()
+                    .flatten()
+                    .find(|&i| at(i))
+            }) else {
+                continue;
+            };
+            let mut lo = seed;
+            while lo > 0 && at(lo - 1) {
+                lo -= 1;
+            }
+            let mut hi = seed;
+            while hi + 1 < n && at(hi + 1) {
+                hi += 1;
+            }
+            if (hi - lo) as f64 > max_run {
+                continue;
+            }
+            let mut p = [0.0; 2];
+            p[axis] = edge as f64;
+            p[along] = 0.5 * (lo + hi) as f64;
+            best = Some((depth, p));
+        }
+    }
+    best.map(|(_, p)| p)
+}
+
 /// The middle of the fiber's end face: the component's edge pixels ahead of `start` (within 60°
 /// of `direction` and within half of `width` plus [`CORRIDOR_SLACK`] of the axis through `start`
 /// along it, within `reach` along paths inside the component) that are farthest from it,
