@@ -4,7 +4,9 @@
 //!
 //! A skeleton end lies about one fiber radius inside its tip, so two pieces of one fiber `w`
 //! wide separated by a gap `g` have skeleton ends about `w + g` apart, on one line, pointing at
-//! each other. Two different fibers that merely end near each other rarely do both.
+//! each other; across a crack running obliquely along the fiber they point past each other, side
+//! by side within a width. Two different fibers that merely end near each other rarely do
+//! either.
 
 use crate::detector::runs::first_equal;
 use crate::detector::Mask;
@@ -29,8 +31,8 @@ struct End {
 }
 
 /// Joins the pieces of broken fibers in `mask`: for every pair of skeleton ends of different
-/// objects (`labels`, 0 = background) that face each other across a gap narrower than
-/// [`MAX_GAP_PX`] plus the fiber's width, a bar as wide as the narrower piece is drawn between
+/// objects (`labels`, 0 = background) that point opposite ways and either face each other or
+/// lie side by side, across a gap narrower than [`MAX_GAP_PX`] plus the fiber's width, a bar as wide as the narrower piece is drawn between
 /// them. Returns how many bridges were drawn; each end takes part in at most one.
 ///
 /// ```
@@ -65,14 +67,29 @@ pub fn bridge_cracks(mask: &mut Mask, skeleton: &Mask, labels: &[u32]) -> usize 
             }
             let d = [b.at[0] - a.at[0], b.at[1] - a.at[1]];
             let dist = (d[0] * d[0] + d[1] * d[1]).sqrt();
-            if dist > a.width.min(b.width) + MAX_GAP_PX || dist < 1e-9 {
+            let narrower = a.width.min(b.width);
+            if dist > narrower + MAX_GAP_PX || dist < 1e-9 {
+                continue;
+            }
+            let opposed = -(a.outward[0] * b.outward[0] + a.outward[1] * b.outward[1]);
+            if opposed < cos_max {
                 continue;
             }
             let line = [d[0] / dist, d[1] / dist];
             let facing_a = a.outward[0] * line[0] + a.outward[1] * line[1];
             let facing_b = -(b.outward[0] * line[0] + b.outward[1] * line[1]);
-            let opposed = -(a.outward[0] * b.outward[0] + a.outward[1] * b.outward[1]);
-            if facing_a >= cos_max && facing_b >= cos_max && opposed >= cos_max {
+            // A crack running obliquely along the fiber leaves the two skeleton ends side by
+            // side, or even past each other, rather than facing: still one fiber when they lie
+            // within half its width of one axis and overlap by less than a width.
+            let axis = {
+                let m = [a.outward[0] - b.outward[0], a.outward[1] - b.outward[1]];
+                let n = (m[0] * m[0] + m[1] * m[1]).sqrt();
+                [m[0] / n, m[1] / n]
+            };
+            let along = d[0] * axis[0] + d[1] * axis[1];
+            let across = (d[0] * axis[1] - d[1] * axis[0]).abs();
+            let side_by_side = across <= narrower && along > -narrower;
+            if (facing_a >= cos_max && facing_b >= cos_max) || side_by_side {
                 pairs.push((dist, i, j));
             }
         }
@@ -241,6 +258,30 @@ mod tests {
     fn side_by_side_ends_are_not_bridged() {
         // Two parallel bars ending next to each other: the ends point the same way.
         assert_eq!(bridged(bars(&[(5..50, 10..15), (5..50, 18..23)])), (0, 2));
+    }
+
+    #[test]
+    fn an_oblique_crack_along_the_fiber_is_bridged() {
+        // A bar 6 px wide split by a crack 3 px wide at 45 degrees: the two pieces' skeleton
+        // ends bend into the crack's acute corners, and lie side by side, pointing past each
+        // other rather than at each other.
+        let mut mask = bars(&[(5..95, 10..16)]);
+        for y in 10..16 {
+            for x in 5..95 {
+                let on_crack = (x as f64 - (40.0 + (y - 10) as f64)).abs() <= 1.5;
+                if on_crack {
+                    mask.set(x, y, false);
+                }
+            }
+        }
+        assert_eq!(Components::label(&mask).info.len(), 2);
+        assert_eq!(bridged(mask), (1, 1));
+    }
+
+    #[test]
+    fn ends_lapping_by_more_than_a_width_are_not_bridged() {
+        // Two bars whose ends overlap side by side for 15 px: two fibers, not a crack.
+        assert_eq!(bridged(bars(&[(5..60, 10..15), (45..95, 17..22)])), (0, 2));
     }
 
     #[test]
