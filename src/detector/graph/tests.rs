@@ -101,6 +101,16 @@ fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
 }
 
 /// Both true ends are found, in either order, within `tolerance`.
+/// Which of `f`'s ends is its one border end (asserting there is exactly one).
+fn only_border_end(f: &GraphFiber) -> usize {
+    assert!(f.border_ends[0] != f.border_ends[1], "{:?}", f.border_ends);
+    if f.border_ends[0] {
+        0
+    } else {
+        1
+    }
+}
+
 fn assert_ends(f: &GraphFiber, truth: [[f64; 2]; 2], tolerance: f64) {
     let [a, b] = f.ends_px;
     let direct = dist(a, truth[0]).max(dist(b, truth[1]));
@@ -314,15 +324,11 @@ fn fiber_cut_by_the_border_marks_that_end() {
     assert_eq!(fibers.len(), 1);
     let f = &fibers[0];
     assert!(f.flags.contains(&FiberFlag::TouchesBorder) && f.flags.contains(&FiberFlag::BorderEnd));
-    let left = if f.ends_px[0][0] < f.ends_px[1][0] {
-        0
-    } else {
-        1
-    };
+    let left = only_border_end(f);
     assert!(
-        f.border_ends[left] && !f.border_ends[1 - left],
+        f.ends_px[left][0] < f.ends_px[1 - left][0],
         "{:?}",
-        f.border_ends
+        f.ends_px
     );
     assert!((f.ends_px[left][0] + 0.5).abs() < 1.0, "{:?}", f.ends_px);
     assert!(!f.grasp_points[left].graspable);
@@ -346,17 +352,8 @@ fn an_oblique_cut_ends_where_the_axis_leaves_the_frame() {
     let fibers = analyse(&d);
     assert_eq!(fibers.len(), 1);
     let f = &fibers[0];
-    let k = if f.ends_px[0][1] < f.ends_px[1][1] {
-        0
-    } else {
-        1
-    };
-    assert!(
-        f.border_ends[k] && !f.border_ends[1 - k],
-        "{:?}",
-        f.border_ends
-    );
-    assert!(dist(f.ends_px[k], crossing) < 1.0, "{:?}", f.ends_px);
+    let top = only_border_end(f);
+    assert!(dist(f.ends_px[top], crossing) < 1.0, "{:?}", f.ends_px);
 }
 
 #[test]
@@ -497,13 +494,9 @@ mod with_thinning {
         let fibers = analyse_thinned(&d);
         assert_eq!(fibers.len(), 1);
         let f = &fibers[0];
-        let left = if f.ends_px[0][0] < f.ends_px[1][0] {
-            0
-        } else {
-            1
-        };
+        let left = only_border_end(f);
         assert!(
-            f.border_ends[left] && !f.border_ends[1 - left],
+            f.ends_px[left][0] < f.ends_px[1 - left][0],
             "{:?}",
             f.ends_px
         );
