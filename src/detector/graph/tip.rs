@@ -224,7 +224,17 @@ fn depth_inside(value: f64, edge: f64, outward: f64) -> f64 {
 }
 
 /// Whether `p` lies within `margin` of the outer edge of an image of `size` `[width, height]`:
-/// an end there is where the border cut the fiber.
+/// an end there is where the border cut the fiber. The outer edge is half a pixel beyond the
+/// centres of the outermost pixels.
+///
+/// ```
+/// use fiber_ends::detector::graph::tip::near_frame_edge;
+/// // 2 px from the left edge (x = -0.5) and from the bottom one (y = 99.5): near.
+/// assert!(near_frame_edge([1.5, 50.0], [200, 100], 2.0));
+/// assert!(near_frame_edge([80.0, 97.5], [200, 100], 2.0));
+/// // 2.5 px from the right edge (x = 199.5): not near.
+/// assert!(!near_frame_edge([197.0, 50.0], [200, 100], 2.0));
+/// ```
 pub fn near_frame_edge(p: [f64; 2], size: [usize; 2], margin: f64) -> bool {
     (0..2).any(|axis| {
         let last = size[axis] as f64 - 1.0;
