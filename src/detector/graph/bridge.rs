@@ -32,8 +32,9 @@ struct End {
 
 /// Joins the pieces of broken fibers in `mask`: for every pair of skeleton ends of different
 /// objects (`labels`, 0 = background) that point opposite ways and either face each other or
-/// lie side by side, across a gap narrower than [`MAX_GAP_PX`] plus the fiber's width, a bar as wide as the narrower piece is drawn between
-/// them. Returns how many bridges were drawn; each end takes part in at most one.
+/// lie side by side, across a gap narrower than [`MAX_GAP_PX`] plus the fiber's width, a bar as
+/// wide as the narrower piece is drawn between them. Returns how many bridges were drawn; each
+/// end takes part in at most one.
 ///
 /// ```
 /// use fiber_ends::detector::Mask;
@@ -79,8 +80,9 @@ pub fn bridge_cracks(mask: &mut Mask, skeleton: &Mask, labels: &[u32]) -> usize 
             let facing_a = a.outward[0] * line[0] + a.outward[1] * line[1];
             let facing_b = -(b.outward[0] * line[0] + b.outward[1] * line[1]);
             // A crack running obliquely along the fiber leaves the two skeleton ends side by
-            // side, or even past each other, rather than facing: still one fiber when they lie
-            // within half its width of one axis and overlap by less than a width.
+            // side, or even past each other, each on the axis of its own part of the split
+            // fiber, rather than facing: still one fiber when they lie within a width of each
+            // other across the axis and overlap by less than a width.
             let axis = {
                 let m = [a.outward[0] - b.outward[0], a.outward[1] - b.outward[1]];
                 let n = (m[0] * m[0] + m[1] * m[1]).sqrt();

@@ -459,6 +459,7 @@ fn describe(
             pixels.iter().rev().copied().collect()
         };
         let at_mask_edge = tip::extend_tip(comp, &inward, fit, reach, width);
+        let at_edge = shift(at_mask_edge.tip);
         let found = match grey {
             Some(grey) if at_mask_edge.direction != [0.0, 0.0] => {
                 let faint_reach = params.max_tip_extension_widths * width;
@@ -468,28 +469,20 @@ fn describe(
                     all_objects.get_padded(x, y)
                         && !(x >= 0 && y >= 0 && own(x as usize, y as usize))
                 };
-                let end = grey.continue_tip(
-                    shift(at_mask_edge.tip),
+                grey.continue_tip(
+                    at_edge,
                     at_mask_edge.direction,
                     body_contrast,
                     faint_reach,
                     is_other_object,
-                );
-                [end[0] - offset[0], end[1] - offset[1]]
+                )
             }
-            _ => at_mask_edge.tip,
+            _ => at_edge,
         };
-        let cut_face = tip::border_cut_centre(
-            shift(found),
-            frame,
-            params.border_margin_px,
-            MAX_CUT_FACE_WIDTHS * width,
-            own,
-        );
-        match cut_face {
-            Some(p) => [p[0] - offset[0], p[1] - offset[1]],
-            None => found,
-        }
+        let margin = params.border_margin_px;
+        let end = tip::border_cut_centre(found, frame, margin, MAX_CUT_FACE_WIDTHS * width, own)
+            .unwrap_or(found);
+        [end[0] - offset[0], end[1] - offset[1]]
     };
     let (tip0, tip1) = (extend(true), extend(false));
 
