@@ -3,7 +3,7 @@
 //! sections after it). Selected by `method: graph`.
 
 use super::bridge::bridge_cracks;
-use super::faint_tip::GreyLevels;
+use super::faint_tip::{GreyLevels, BODY_SHARE, SMOOTHED_BODY_SHARE};
 use super::segment::segment_graph;
 use super::{analyse_component, crop_where};
 use crate::detector::components::Components;
@@ -56,10 +56,17 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
         )
     } else {
         let graph = segment_graph(image, config);
+        let body_share = if graph.smoothed_image.is_some() {
+            SMOOTHED_BODY_SHARE
+        } else {
+            BODY_SHARE
+        };
+        // Tips are followed in the smoothed image when there is one, else in the corrected one.
         let levels = (
-            graph.corrected_image,
+            graph.smoothed_image.or(graph.corrected_image),
             f64::from(graph.background),
             f64::from(graph.noise_sigma),
+            body_share,
         );
         (graph.segmentation, Some(levels))
     };
@@ -79,11 +86,12 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
     let components = &segmentation.components;
     let grey = levels
         .as_ref()
-        .map(|(corrected, background, sigma)| GreyLevels {
-            image: corrected.as_ref().unwrap_or(image),
+        .map(|(tip_image, background, sigma, body_share)| GreyLevels {
+            image: tip_image.as_ref().unwrap_or(image),
             background: *background,
             sigma: *sigma,
             polarity: segmentation.polarity,
+            body_share: *body_share,
         });
     let params = config.graph.in_pixels(config.meters_per_pixel);
     let min_length_px = config.graph.shortest_fiber_px(config.meters_per_pixel);

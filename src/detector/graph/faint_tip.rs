@@ -6,8 +6,9 @@
 //! The fiber's contrast along its axis is read from the image the mask was thresholded from
 //! (flat-field corrected when it was), as the distance from the background level in noise
 //! deviations, averaged over [`WINDOW_PX`] of the axis so that one noisy pixel neither stops
-//! nor carries the walk. The walk stops where that contrast falls under [`BODY_SHARE`] of the
-//! fiber body's own contrast (and never goes on under [`MIN_SIGMAS`]), at another object, at the
+//! nor carries the walk (faint fibers are followed in a lightly smoothed image). The walk stops
+//! where that contrast falls under a share of the fiber body's own contrast
+//! ([`GreyLevels::body_share`]; never under [`MIN_SIGMAS`]), at another object, at the
 //! image border, or after `max_px`. A blunt end's contrast falls through half within a pixel of
 //! the mask's edge, so only ends that fade out slowly move.
 
@@ -23,6 +24,10 @@ pub const WINDOW_PX: f64 = 1.5;
 /// edge of a blurred object, taken against this fiber's contrast rather than the image-wide
 /// threshold, which a faint fiber among dark ones barely passes.
 pub const BODY_SHARE: f64 = 0.5;
+/// [`BODY_SHARE`] in an image smoothed by a 3x3 mean. The half-maximum point of a blunt end
+/// does not move under a symmetric blur, but a tapered tip narrows to nothing, and the blur
+/// spreads its last pixels out to under half the body's contrast a few pixels before it ends.
+pub const SMOOTHED_BODY_SHARE: f64 = 0.4;
 /// Step of the walk along the axis, px.
 const STEP_PX: f64 = 0.25;
 
@@ -38,6 +43,9 @@ pub struct GreyLevels<'a> {
     pub sigma: f64,
     /// Whether fibers are darker than the background.
     pub polarity: Polarity,
+    /// Share of the body's contrast at which the axis leaves the fiber: [`BODY_SHARE`], or
+    /// [`SMOOTHED_BODY_SHARE`] when `image` was smoothed.
+    pub body_share: f64,
 }
 
 impl GreyLevels<'_> {
@@ -103,6 +111,7 @@ impl GreyLevels<'_> {
     ///     background: 200.0 / 255.0,
     ///     sigma: 2.0 / 255.0,
     ///     polarity: Polarity::Dark,
+    ///     body_share: fiber_ends::detector::graph::faint_tip::BODY_SHARE,
     /// };
     /// let no_other_object = |_, _| false;
     /// let tip = grey.continue_tip([29.5, 5.0], [1.0, 0.0], 50.0, 20.0, no_other_object);
@@ -116,7 +125,7 @@ impl GreyLevels<'_> {
         max_px: f64,
         is_other_object: impl Fn(isize, isize) -> bool,
     ) -> [f64; 2] {
-        let min_contrast = MIN_SIGMAS.max(BODY_SHARE * body_contrast);
+        let min_contrast = MIN_SIGMAS.max(self.body_share * body_contrast);
         let at = |s: f64| [tip[0] + s * direction[0], tip[1] + s * direction[1]];
         let half_window = 0.5 * WINDOW_PX;
         let window_steps = (WINDOW_PX / STEP_PX).round() as usize;
@@ -175,6 +184,7 @@ mod tests {
             background: 200.0 / 255.0,
             sigma: 3.0 / 255.0,
             polarity: Polarity::Dark,
+            body_share: BODY_SHARE,
         }
     }
 

@@ -13,6 +13,7 @@ pub mod measure;
 pub mod prune;
 pub mod segment;
 pub mod skeleton_graph;
+pub mod tight_mask;
 pub mod tip;
 
 use crate::detector::{

@@ -16,6 +16,8 @@
 //!   `faint_separation_sigmas` noise deviations, the image is smoothed (two 5x5 box passes)
 //!   and pixels `faint_seed_sigmas` deviations of the smoothed noise darker than the background
 //!   seed the fibers, which grow into connected pixels `faint_grow_sigmas` deviations darker.
+//!   Each object found so is then cut back to its fiber's width on an image smoothed only by a
+//!   3x3 mean ([`tight_mask`](super::tight_mask)), and faint tips are followed in that image.
 //!   Otherwise Otsu's mask is used as the paper does, with two safeguards for bright specular
 //!   reflections, which the paper's images did not have: the fibers' side of the background is
 //!   the one with more pixels far ([`TAIL_SIGMAS`] deviations) from it, not the smaller side of
@@ -27,6 +29,7 @@ use std::borrow::Cow;
 use crate::detector::components::Components;
 use crate::detector::fill_holes::fill_holes_in;
 use crate::detector::graph::hysteresis::grow;
+use crate::detector::graph::tight_mask::tighten;
 use crate::detector::segment::{background_corrected, Segmentation};
 use crate::detector::threshold::{
     histogram, minority_side, otsu_level_from_histogram, split_at_level, Thresholded,
@@ -54,7 +57,11 @@ pub struct GraphSegmentation {
     /// The flat-field corrected image the fibers were found in, when it was corrected
     /// (automatically or by `median_window`).
     pub corrected_image: Option<GrayImage>,
-    /// Background level of the image the fibers were found in, unit intensity.
+    /// The 3x3 mean of the image the fibers were found in, when they were found as faint ones:
+    /// faint tips are followed in it, where single pixels are too noisy to follow.
+    pub smoothed_image: Option<GrayImage>,
+    /// Background level of the image faint tips are followed in (the smoothed image when there
+    /// is one, else the image the fibers were found in), unit intensity.
     pub background: f32,
     /// Noise deviation of that background, unit intensity.
     pub noise_sigma: f32,
@@ -113,10 +120,15 @@ pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegment
     let otsu = fiber_side_threshold(input, config.polarity, noise);
     let otsu_gap = (f64::from(noise.median) - otsu.level).abs();
     let faint = otsu_gap < params.faint_separation_sigmas * f64::from(noise.sigma);
-    let (mask, polarity) = if faint {
-        faint_fibers(&input.to_unit_f32(), input.width(), input.height(), config)
+    let (mask, polarity, smoothed) = if faint {
+        let found = faint_fibers(&input.to_unit_f32(), input.width(), input.height(), config);
+        (found.mask, found.polarity, Some(found.lightly_smoothed))
     } else {
-        (otsu.fibers, otsu.polarity)
+        (otsu.fibers, otsu.polarity, None)
+    };
+    let (background, noise_sigma) = match &smoothed {
+        Some(smoothed) => (smoothed.noise.median, smoothed.noise.sigma),
+        None => (noise.median, noise.sigma),
     };
     let filled = fill_holes_in(mask);
     let labelled = Components::label(&filled);
@@ -137,12 +149,13 @@ pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegment
         },
         unevenness,
         faint,
-        background: noise.median,
-        noise_sigma: noise.sigma,
+        background,
+        noise_sigma,
         corrected_image: match corrected_image {
             Cow::Owned(image) => Some(image),
             Cow::Borrowed(_) => None,
         },
+        smoothed_image: smoothed.map(|s| s.image),
     }
 }
 
@@ -287,13 +300,22 @@ fn fiber_side_threshold(image: &GrayImage, setting: Polarity, noise: NoiseLevel)
     }
 }
 
-/// Faint fibers by hysteresis on the smoothed image, and their polarity.
-fn faint_fibers(
-    unit: &[f32],
-    width: usize,
-    height: usize,
-    config: &DetectorConfig,
-) -> (Mask, Polarity) {
+/// What [`faint_fibers`] found.
+struct FaintFibers {
+    mask: Mask,
+    polarity: Polarity,
+    lightly_smoothed: Smoothed,
+}
+
+/// An image smoothed by a 3x3 mean, with its background level and noise.
+struct Smoothed {
+    image: GrayImage,
+    noise: NoiseLevel,
+}
+
+/// Faint fibers by hysteresis on the heavily smoothed image, each cut back to its own width on
+/// the lightly smoothed one; their polarity; and the lightly smoothed image.
+fn faint_fibers(unit: &[f32], width: usize, height: usize, config: &DetectorConfig) -> FaintFibers {
     let params = &config.graph;
     let smoothed = box_blur(&box_blur(unit, width, height, 2), width, height, 2);
     let noise = NoiseLevel::of(&smoothed);
@@ -333,7 +355,35 @@ fn faint_fibers(
         height,
         data: smoothed.iter().map(|&v| contrast(v) > weak).collect(),
     };
-    (grow(&seeds, &grow_into), polarity)
+    let grown = grow(&seeds, &grow_into);
+    let light = box_blur(unit, width, height, 1);
+    let light_noise = NoiseLevel::of(&light);
+    let light_contrast: Vec<f32> = light
+        .iter()
+        .map(|&v| match polarity {
+            Polarity::Light => v - light_noise.median,
+            _ => light_noise.median - v,
+        })
+        .collect();
+    let mask = tighten(&grown, &light_contrast, light_noise.sigma.max(1.0 / 1024.0));
+    let pixels = light
+        .iter()
+        .map(|&v| (v.clamp(0.0, 1.0) * 65535.0).round() as u16)
+        .collect();
+    // The blur keeps the input's size, which `GrayImage` accepted.
+    let image = GrayImage::U16 {
+        width,
+        height,
+        pixels,
+    };
+    FaintFibers {
+        mask,
+        polarity,
+        lightly_smoothed: Smoothed {
+            image,
+            noise: light_noise,
+        },
+    }
 }
 
 /// Mean over the `(2 radius + 1)`-square around each pixel, edges replicated; running sums, so
@@ -645,6 +695,48 @@ mod tests {
             })
             .collect();
         GrayImage::from_u8(w, h, pixels).unwrap()
+    }
+
+    /// A dark bar of `contrast` levels, rows 56..64, with a fibril one pixel wide and of the
+    /// same darkness out of its right end, on a background of 200 with noise of +-4 levels.
+    fn faint_bar_with_fibril(contrast: i32) -> GrayImage {
+        let (w, h) = (240, 120);
+        let mut state = 12345u32;
+        let mut noise = || {
+            state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            ((state >> 16) % 9) as i32 - 4
+        };
+        let pixels = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let bar = (30..170).contains(&x) && (56..64).contains(&y);
+                let fibril = (170..200).contains(&x) && y == 60;
+                (200 - if bar || fibril { contrast } else { 0 } + noise()) as u8
+            })
+            .collect();
+        GrayImage::from_u8(w, h, pixels).unwrap()
+    }
+
+    #[test]
+    fn a_faint_fibers_mask_has_its_width_and_leaves_out_its_fibril() {
+        let image = faint_bar_with_fibril(14);
+        let s = segment_graph(&image, &DetectorConfig::default());
+        assert!(s.faint);
+        let mask = &s.segmentation.mask;
+        let across = |x: usize| (0..mask.height).filter(|&y| mask.get(x, y)).count();
+        for x in [60, 100, 140] {
+            assert!(
+                (7..=10).contains(&across(x)),
+                "{} px across at x = {x}",
+                across(x)
+            );
+        }
+        let last = (0..mask.width).rev().find(|&x| across(x) > 0).unwrap();
+        assert!(last < 176, "the mask runs out to x = {last}");
+        // Faint tips are followed in the lightly smoothed image, whose noise that is.
+        let smoothed = s.smoothed_image.expect("a smoothed image for faint fibers");
+        assert_eq!((smoothed.width(), smoothed.height()), (240, 120));
+        assert!(s.noise_sigma < 2.0 / 255.0, "{}", s.noise_sigma * 255.0);
     }
 
     #[test]
