@@ -317,7 +317,9 @@ struct Smoothed {
 /// the lightly smoothed one; their polarity; and the lightly smoothed image.
 fn faint_fibers(unit: &[f32], width: usize, height: usize, config: &DetectorConfig) -> FaintFibers {
     let params = &config.graph;
-    let smoothed = box_blur(&box_blur(unit, width, height, 2), width, height, 2);
+    let mut smoothed = unit.to_vec();
+    box_blur_in_place(&mut smoothed, width, height, 2);
+    box_blur_in_place(&mut smoothed, width, height, 2);
     let noise = NoiseLevel::of(&smoothed);
     // Noise-free flat images have no faint fibers to find; keep sigma away from zero.
     let sigma = noise.sigma.max(1.0 / 1024.0);
@@ -368,7 +370,8 @@ fn faint_fibers(unit: &[f32], width: usize, height: usize, config: &DetectorConf
     let mask = tighten(&grown, &light_contrast, light_noise.sigma.max(1.0 / 1024.0));
     let pixels = light
         .iter()
-        .map(|&v| (v.clamp(0.0, 1.0) * 65535.0).round() as u16)
+        // Rounded half up: the values are never negative, and the cast truncates.
+        .map(|&v| (v.clamp(0.0, 1.0) * 65535.0 + 0.5) as u16)
         .collect();
     // The blur keeps the input's size, which `GrayImage` accepted.
     let image = GrayImage::U16 {
@@ -386,25 +389,59 @@ fn faint_fibers(unit: &[f32], width: usize, height: usize, config: &DetectorConf
     }
 }
 
-/// Mean over the `(2 radius + 1)`-square around each pixel, edges replicated; running sums, so
-/// the cost does not depend on the radius.
+/// Mean over the `(2 radius + 1)`-square around each pixel, edges replicated.
 fn box_blur(values: &[f32], width: usize, height: usize, radius: usize) -> Vec<f32> {
-    let n = (2 * radius + 1) as f32;
-    let pass = |src: &[f32], len: usize, count: usize, at: &dyn Fn(usize, usize) -> usize| {
-        let mut out = vec![0.0f32; src.len()];
-        for line in 0..count {
-            let value = |i: isize| src[at(line, i.clamp(0, len as isize - 1) as usize)];
-            let mut sum: f32 = (-(radius as isize)..=radius as isize).map(value).sum();
-            for i in 0..len {
-                out[at(line, i)] = sum / n;
-                sum +=
-                    value(i as isize + radius as isize + 1) - value(i as isize - radius as isize);
-            }
+    let mut out = values.to_vec();
+    box_blur_in_place(&mut out, width, height, radius);
+    out
+}
+
+/// [`box_blur`] in place: running sums, so the cost does not depend on the radius; the column
+/// pass runs over whole rows and keeps the `radius + 1` rows it has overwritten but still has to
+/// subtract in a ring, so memory is read in order and nothing image-sized is allocated.
+fn box_blur_in_place(values: &mut [f32], width: usize, height: usize, radius: usize) {
+    if width == 0 || height == 0 {
+        return;
+    }
+    let scale = 1.0 / (2 * radius + 1) as f32;
+    let r = radius as isize;
+    let mut line = vec![0.0f32; width];
+    for row in values.chunks_exact_mut(width) {
+        line.copy_from_slice(row);
+        let at = |i: isize| line[i.clamp(0, width as isize - 1) as usize];
+        let mut sum: f32 = (-r..=r).map(at).sum();
+        for (i, out) in (0..).zip(row.iter_mut()) {
+            *out = sum * scale;
+            sum += at(i + r + 1) - at(i - r);
         }
-        out
-    };
-    let rows = pass(values, width, height, &|y, x| y * width + x);
-    pass(&rows, height, width, &|x, y| y * width + x)
+    }
+    let last = height - 1;
+    let mut sums = vec![0.0f32; width];
+    for y in -r..=r {
+        let row = &values[y.clamp(0, last as isize) as usize * width..][..width];
+        for (s, &v) in sums.iter_mut().zip(row) {
+            *s += v;
+        }
+    }
+    // Slot `y % (radius + 1)` holds row y as it was before it was overwritten.
+    let slots = radius + 1;
+    let mut ring = vec![0.0f32; slots * width];
+    for y in 0..height {
+        let row = y * width..(y + 1) * width;
+        ring[(y % slots) * width..][..width].copy_from_slice(&values[row.clone()]);
+        for (out, &s) in values[row].iter_mut().zip(&sums) {
+            *out = s * scale;
+        }
+        if y == last {
+            break;
+        }
+        // Rows below y are still as the row pass left them; rows above it are in the ring.
+        let entering = (y + radius + 1).min(last) * width;
+        let leaving = (y.saturating_sub(radius) % slots) * width;
+        for (k, s) in sums.iter_mut().enumerate() {
+            *s += values[entering + k] - ring[leaving + k];
+        }
+    }
 }
 
 /// The background on a coarse grid of block medians, median-filtered over the grid.
@@ -920,5 +957,39 @@ mod tests {
         let b = box_blur(&v, 7, 7, 2);
         assert!((b[24] - 2.0).abs() < 1e-5);
         assert!((b[0] - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn box_blur_equals_the_mean_over_each_window_with_edges_replicated() {
+        let mut state = 7u32;
+        for (width, height, radius) in [(9, 6, 1), (7, 5, 2), (4, 3, 2), (1, 8, 3), (6, 1, 1)] {
+            let values: Vec<f32> = (0..width * height)
+                .map(|_| {
+                    state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                    ((state >> 16) % 100) as f32
+                })
+                .collect();
+            let at = |x: isize, y: isize| {
+                let x = x.clamp(0, width as isize - 1) as usize;
+                let y = y.clamp(0, height as isize - 1) as usize;
+                values[y * width + x]
+            };
+            let r = radius as isize;
+            let blurred = box_blur(&values, width, height, radius);
+            for y in 0..height as isize {
+                for x in 0..width as isize {
+                    let sum: f32 = (-r..=r)
+                        .flat_map(|dy| (-r..=r).map(move |dx| (dx, dy)))
+                        .map(|(dx, dy)| at(x + dx, y + dy))
+                        .sum();
+                    let expected = sum / ((2 * r + 1) * (2 * r + 1)) as f32;
+                    let got = blurred[y as usize * width + x as usize];
+                    assert!(
+                        (got - expected).abs() < 1e-3,
+                        "{width}x{height} r {radius}: {got} vs {expected}"
+                    );
+                }
+            }
+        }
     }
 }
