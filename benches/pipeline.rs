@@ -1,6 +1,7 @@
 //! The whole detector on one synthetic 1600x1200 frame: the paper's dry
 //! pipeline, the wet pipeline with a 51x51 background median, and the graph
-//! method, so their costs can be compared (paper: 0.5 s per frame in Matlab).
+//! method on dry, wet and low-contrast frames (the last takes its faint-fiber
+//! segmentation), so their costs can be compared (paper: 0.5 s per frame in Matlab).
 //! Each stage alone is in the `segmentation` and `skeleton` benches.
 //!
 //! Every benchmark runs twice: by the wall clock (criterion's default) and by the CPU time of
@@ -30,6 +31,8 @@ fn pipeline<M: Measurement>(c: &mut Criterion<M>, group_name: &str) {
     let dry =
         generate(Scenario::DryStraight, 7, 0, &params).expect("default synth parameters are valid");
     let wet = generate(Scenario::Wet, 7, 0, &params).expect("default synth parameters are valid");
+    let faint =
+        generate(Scenario::LowContrast, 7, 0, &params).expect("default synth parameters are valid");
 
     let paper = DetectorConfig {
         method: Method::Paper,
@@ -57,6 +60,12 @@ fn pipeline<M: Measurement>(c: &mut Criterion<M>, group_name: &str) {
     });
     group.bench_function("graph_wet", |b| {
         b.iter(|| detect(black_box(&wet.image), &graph))
+    });
+    group.bench_function("paper_low_contrast", |b| {
+        b.iter(|| detect(black_box(&faint.image), &paper))
+    });
+    group.bench_function("graph_low_contrast", |b| {
+        b.iter(|| detect(black_box(&faint.image), &graph))
     });
     group.finish();
 }
