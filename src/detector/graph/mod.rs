@@ -338,18 +338,38 @@ const BODY_RUN: usize = 3;
 /// fibril tail; a tapered tip's thin part is wider (its width falls off like a power of the
 /// distance to the tip, about 0.4 widths in the middle of the part under 0.6).
 const FIBRIL_MEDIAN_WIDTHS: f64 = 0.3;
+/// Median width, in fiber widths, under which a thin end run that turns off the fiber's axis
+/// (by more than [`FIBRIL_TURN_DEG`]) is a fibril tail: a tapered tip continues the axis, while
+/// a fibril pulled out of a tip leaves it at an angle, and blur makes it look wider than it is.
+const BENT_FIBRIL_MEDIAN_WIDTHS: f64 = 0.5;
+/// Turn, in degrees, between a thin end run and the fiber's body before it, past which the run
+/// has left the fiber's axis.
+const FIBRIL_TURN_DEG: f64 = 30.0;
+
+/// How thin an end run must be, in pixels, to be taken for a fibril tail.
+#[derive(Clone, Copy, Debug)]
+struct FibrilWidths {
+    /// Width the body has ([`BODY_RUN`] pixels in a row at least this wide).
+    body: f64,
+    /// A run of this median width or less is a fibril.
+    fibril: f64,
+    /// A run of this median width or less is a fibril when it turns off the axis.
+    bent_fibril: f64,
+    /// Length of body, from the run inward, that gives the fiber's axis.
+    axis_px: f64,
+}
 
 /// Indices of the first and last centreline pixel once a fibril tail the centreline runs out
 /// along is taken off each free end: the pixels before the first [`BODY_RUN`] pixels in a row
-/// at least `body_width` wide, when their median width is at most `fibril_width`. Pruning
-/// removes tails that branch off a fiber; a tail growing out of the corner of a blunt tip
-/// continues the corner's prong with no junction between them and carries the centreline out
-/// along it instead. Taken back to the body, the end is then carried to the real tip by tip
-/// extension.
+/// at least `rule.body` wide, when their median width is at most `rule.fibril`, or at most
+/// `rule.bent_fibril` and the run turns off the axis. Pruning removes tails that branch off a
+/// fiber; a tail growing out of the corner of a blunt tip continues the corner's prong with no
+/// junction between them and carries the centreline out along it instead. Taken back to the
+/// body, the end is then carried to the real tip by tip extension.
 fn fibril_free_range(
+    pixels: &[[usize; 2]],
     widths: &[f64],
-    body_width: f64,
-    fibril_width: f64,
+    rule: FibrilWidths,
     closed: bool,
     ends_at_junction: [bool; 2],
 ) -> (usize, usize) {
@@ -357,11 +377,24 @@ fn fibril_free_range(
     if closed {
         return (0, last);
     }
-    let tail_length = |order: &mut dyn Iterator<Item = usize>| -> Option<usize> {
+    let turns_off_axis = |end: usize, body: usize, inner: usize| {
+        let towards = |from: usize, to: usize| {
+            [
+                pixels[to][0] as f64 - pixels[from][0] as f64,
+                pixels[to][1] as f64 - pixels[from][1] as f64,
+            ]
+        };
+        let (run, axis) = (towards(body, end), towards(inner, body));
+        let lengths = run[0].hypot(run[1]) * axis[0].hypot(axis[1]);
+        lengths > 0.0
+            && run[0] * axis[0] + run[1] * axis[1] < FIBRIL_TURN_DEG.to_radians().cos() * lengths
+    };
+    let axis_steps = rule.axis_px.ceil().max(1.0) as usize;
+    let tail_length = |order: &[usize]| -> Option<usize> {
         let mut run = 0;
         let mut thin = Vec::new();
-        for (k, i) in order.enumerate() {
-            run = if widths[i] >= body_width { run + 1 } else { 0 };
+        for (k, &i) in order.iter().enumerate() {
+            run = if widths[i] >= rule.body { run + 1 } else { 0 };
             if run == BODY_RUN {
                 let tail = k + 1 - BODY_RUN;
                 thin.truncate(tail);
@@ -369,25 +402,27 @@ fn fibril_free_range(
                     return Some(0);
                 }
                 thin.sort_by(f64::total_cmp);
-                return Some(if thin[thin.len() / 2] <= fibril_width {
-                    tail
-                } else {
-                    0
-                });
+                let median = thin[thin.len() / 2];
+                let inner = order[(tail + axis_steps).min(order.len() - 1)];
+                let fibril = median <= rule.fibril
+                    || (median <= rule.bent_fibril && turns_off_axis(order[0], order[tail], inner));
+                return Some(if fibril { tail } else { 0 });
             }
             thin.push(widths[i]);
         }
         None
     };
+    let forward: Vec<usize> = (0..=last).collect();
+    let backward: Vec<usize> = (0..=last).rev().collect();
     let lo = if ends_at_junction[0] {
         Some(0)
     } else {
-        tail_length(&mut (0..=last))
+        tail_length(&forward)
     };
     let back = if ends_at_junction[1] {
         Some(0)
     } else {
-        tail_length(&mut (0..=last).rev())
+        tail_length(&backward)
     };
     match (lo, back) {
         (Some(lo), Some(back)) if lo + back + BODY_RUN < last => (lo, last - back),
@@ -422,10 +457,16 @@ fn describe(
     // The last half width or so of a thinned end bends towards a corner of the tip: leave it out
     // of the tangent and extend from where the centreline is still on the fiber's axis.
     let trim = params.tip_trim_widths * width;
+    let fibril_rule = FibrilWidths {
+        body: params.fibril_width_ratio * width,
+        fibril: FIBRIL_MEDIAN_WIDTHS * width,
+        bent_fibril: BENT_FIBRIL_MEDIAN_WIDTHS * width,
+        axis_px: width,
+    };
     let (body_lo, body_hi) = fibril_free_range(
+        &trace.pixels,
         &all_widths,
-        params.fibril_width_ratio * width,
-        FIBRIL_MEDIAN_WIDTHS * width,
+        fibril_rule,
         trace.closed,
         trace.ends_at_junction,
     );

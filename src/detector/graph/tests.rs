@@ -508,6 +508,19 @@ mod with_thinning {
     }
 }
 
+/// The fibril rule for a fiber 9 px wide.
+const NINE_PX_FIBER: super::FibrilWidths = super::FibrilWidths {
+    body: 5.4,
+    fibril: 2.7,
+    bent_fibril: 4.5,
+    axis_px: 9.0,
+};
+
+/// A horizontal centreline of `n` pixels.
+fn straight_centreline(n: usize) -> Vec<[usize; 2]> {
+    (0..n).map(|x| [x + 10, 20]).collect()
+}
+
 #[test]
 fn a_fibril_run_at_a_free_end_is_cut_and_a_tapered_tip_is_kept() {
     // Widths along a centreline 9 px wide: a fibril 1 px wide at the start, a taper at the end.
@@ -515,22 +528,46 @@ fn a_fibril_run_at_a_free_end_is_cut_and_a_tapered_tip_is_kept() {
     widths.extend([9.0; 20]);
     widths.extend([5.0, 4.0, 3.0, 2.0]);
     let last = widths.len() - 1;
-    assert_eq!(
-        super::fibril_free_range(&widths, 5.4, 2.7, false, [false, false]),
-        (6, last)
-    );
+    let line = straight_centreline(widths.len());
+    let range = |closed, at_junction| {
+        super::fibril_free_range(&line, &widths, NINE_PX_FIBER, closed, at_junction)
+    };
+    assert_eq!(range(false, [false, false]), (6, last));
     // An end on a junction, and a closed ring, are left whole.
-    assert_eq!(
-        super::fibril_free_range(&widths, 5.4, 2.7, false, [true, false]),
-        (0, last)
-    );
-    assert_eq!(
-        super::fibril_free_range(&widths, 5.4, 2.7, true, [false, false]),
-        (0, last)
-    );
+    assert_eq!(range(false, [true, false]), (0, last));
+    assert_eq!(range(true, [false, false]), (0, last));
     // Nothing as wide as the body: kept whole.
     assert_eq!(
-        super::fibril_free_range(&[1.0; 10], 5.4, 2.7, false, [false, false]),
+        super::fibril_free_range(
+            &line[..10],
+            &[1.0; 10],
+            NINE_PX_FIBER,
+            false,
+            [false, false]
+        ),
         (0, 9)
+    );
+}
+
+#[test]
+fn a_wider_thin_run_is_a_fibril_only_where_it_turns_off_the_axis() {
+    // Eight pixels 4 px wide (0.44 fiber widths) at the start, then the body.
+    let mut widths = vec![4.0; 8];
+    widths.extend([9.0; 30]);
+    let last = widths.len() - 1;
+    let in_line = straight_centreline(widths.len());
+    assert_eq!(
+        super::fibril_free_range(&in_line, &widths, NINE_PX_FIBER, false, [false, false]),
+        (0, last)
+    );
+    // The same run leaving the body's axis at 45 degrees: a fibril out of the tip.
+    let mut turned = in_line.clone();
+    for (k, p) in turned.iter_mut().take(8).enumerate() {
+        let back = 8 - k;
+        *p = [18 - back, 20 + back];
+    }
+    assert_eq!(
+        super::fibril_free_range(&turned, &widths, NINE_PX_FIBER, false, [false, false]),
+        (8, last)
     );
 }
