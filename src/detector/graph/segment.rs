@@ -169,6 +169,20 @@ struct NoiseLevel {
 }
 
 impl NoiseLevel {
+    /// How far `value` lies from the background towards the fibers' side, unit intensity.
+    fn towards_fibers(&self, value: f32, polarity: Polarity) -> f32 {
+        match polarity {
+            Polarity::Light => value - self.median,
+            _ => self.median - value,
+        }
+    }
+
+    /// The noise deviation, kept away from zero: noise-free flat images have no faint fibers to
+    /// find.
+    fn sigma_above_zero(&self) -> f32 {
+        self.sigma.max(1.0 / 1024.0)
+    }
+
     fn of(values: &[f32]) -> NoiseLevel {
         let sample = values.iter().step_by(sample_step(values.len())).copied();
         NoiseLevel::of_sample(sample.collect())
@@ -321,8 +335,7 @@ fn faint_fibers(unit: &[f32], width: usize, height: usize, config: &DetectorConf
     box_blur_in_place(&mut smoothed, width, height, 2);
     box_blur_in_place(&mut smoothed, width, height, 2);
     let noise = NoiseLevel::of(&smoothed);
-    // Noise-free flat images have no faint fibers to find; keep sigma away from zero.
-    let sigma = noise.sigma.max(1.0 / 1024.0);
+    let sigma = noise.sigma_above_zero();
     let seed = params.faint_seed_sigmas as f32 * sigma;
     let weak = params.faint_grow_sigmas as f32 * sigma;
     let polarity = match config.polarity {
@@ -343,10 +356,7 @@ fn faint_fibers(unit: &[f32], width: usize, height: usize, config: &DetectorConf
         }
         forced => forced,
     };
-    let contrast = |v: f32| match polarity {
-        Polarity::Light => v - noise.median,
-        _ => noise.median - v,
-    };
+    let contrast = |v: f32| noise.towards_fibers(v, polarity);
     let seeds = Mask {
         width,
         height,
@@ -362,12 +372,9 @@ fn faint_fibers(unit: &[f32], width: usize, height: usize, config: &DetectorConf
     let light_noise = NoiseLevel::of(&light);
     let light_contrast: Vec<f32> = light
         .iter()
-        .map(|&v| match polarity {
-            Polarity::Light => v - light_noise.median,
-            _ => light_noise.median - v,
-        })
+        .map(|&v| light_noise.towards_fibers(v, polarity))
         .collect();
-    let mask = tighten(&grown, &light_contrast, light_noise.sigma.max(1.0 / 1024.0));
+    let mask = tighten(&grown, &light_contrast, light_noise.sigma_above_zero());
     let pixels = light
         .iter()
         // Rounded half up: the values are never negative, and the cast truncates.
