@@ -7,12 +7,28 @@
 //! each other; across a crack running obliquely along the fiber they point past each other, side
 //! by side within a width. Two different fibers that merely end near each other rarely do
 //! either.
+//!
+//! A gap may also be wider than a crack where the image shows why the mask is broken there: a
+//! specular glint on the water over a wet fiber outshines it, or lifts it above the threshold
+//! while it still stands out darker than the glint around it. Two facing ends across such a gap
+//! are joined up to [`MAX_HIDDEN_GAP_PX`] apart; across plain background, never.
 
+use super::faint_tip::GreyLevels;
 use crate::detector::runs::first_equal;
 use crate::detector::Mask;
 
 /// How far apart, beyond one fiber width, two facing ends may be and still be bridged, px.
 pub const MAX_GAP_PX: f64 = 6.0;
+/// How far apart, beyond one fiber width, two facing ends may be when the gap between them is
+/// glare or still shows the fiber, px: a glint on a droplet is up to a few tens of pixels across.
+pub const MAX_HIDDEN_GAP_PX: f64 = 30.0;
+/// Contrast against the fibers' side, in noise deviations, beyond which a pixel is glare.
+const GLARE_SIGMAS: f64 = 6.0;
+/// By how many noise deviations the gap's axis must show more fiber contrast than both of its
+/// flanks, one width to each side, to be fiber under glare rather than the glare itself.
+const RIDGE_SIGMAS: f64 = 3.0;
+/// Share of the gap's pixels that must be glare or fiber under glare.
+const HIDDEN_SHARE: f64 = 0.8;
 /// Largest angle between an end's outward direction and the line to the other end, degrees.
 pub const MAX_ANGLE_DEG: f64 = 30.0;
 /// Centreline length over which an end's direction is measured, px.
@@ -49,12 +65,17 @@ struct End {
 /// for y in 20..25 { for x in 5..75 { mask.set(x, y, true); } }
 /// let labels = Components::label(&mask).labels;
 /// let skeleton = thin(&mask);
-/// let bridges = bridge_cracks(&mut mask, &skeleton, &labels);
+/// let bridges = bridge_cracks(&mut mask, &skeleton, &labels, None);
 /// assert_eq!(bridges, 1);
 /// assert!(mask.get(38, 7) && mask.get(39, 7));
 /// assert_eq!(Components::label(&mask).info.len(), 2);
 /// ```
-pub fn bridge_cracks(mask: &mut Mask, skeleton: &Mask, labels: &[u32]) -> usize {
+pub fn bridge_cracks(
+    mask: &mut Mask,
+    skeleton: &Mask,
+    labels: &[u32],
+    grey: Option<&GreyLevels>,
+) -> usize {
     let ends = skeleton_ends(mask, skeleton, labels);
     if ends.len() > MAX_ENDS {
         return 0;
@@ -69,7 +90,8 @@ pub fn bridge_cracks(mask: &mut Mask, skeleton: &Mask, labels: &[u32]) -> usize 
             let d = [b.at[0] - a.at[0], b.at[1] - a.at[1]];
             let dist = (d[0] * d[0] + d[1] * d[1]).sqrt();
             let narrower = a.width.min(b.width);
-            if dist > narrower + MAX_GAP_PX || dist < 1e-9 {
+            let crack = dist <= narrower + MAX_GAP_PX;
+            if dist < 1e-9 || !crack && (grey.is_none() || dist > narrower + MAX_HIDDEN_GAP_PX) {
                 continue;
             }
             let opposed = -(a.outward[0] * b.outward[0] + a.outward[1] * b.outward[1]);
@@ -91,7 +113,9 @@ pub fn bridge_cracks(mask: &mut Mask, skeleton: &Mask, labels: &[u32]) -> usize 
             let along = d[0] * axis[0] + d[1] * axis[1];
             let across = (d[0] * axis[1] - d[1] * axis[0]).abs();
             let side_by_side = across <= narrower && along > -narrower;
-            if (facing_a >= cos_max && facing_b >= cos_max) || side_by_side {
+            let aligned = (facing_a >= cos_max && facing_b >= cos_max) || side_by_side;
+            let hidden = || grey.is_some_and(|g| gap_is_hidden(g, mask, a.at, b.at, narrower));
+            if aligned && (crack || hidden()) {
                 pairs.push((dist, i, j));
             }
         }
@@ -110,6 +134,44 @@ pub fn bridge_cracks(mask: &mut Mask, skeleton: &Mask, labels: &[u32]) -> usize 
         bridges += 1;
     }
     bridges
+}
+
+/// Whether the gap between `a` and `b` (the samples of the segment between them outside `mask`)
+/// is mostly glare, or fiber under glare: pixels more than [`GLARE_SIGMAS`] beyond the
+/// background away from the fibers' side, or showing more fiber contrast along the segment
+/// than at both of its flanks `flank` px to either side.
+fn gap_is_hidden(grey: &GreyLevels, mask: &Mask, a: [f64; 2], b: [f64; 2], flank: f64) -> bool {
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let len = d[0].hypot(d[1]);
+    let normal = [-d[1] / len, d[0] / len];
+    let steps = len.ceil().max(1.0) as usize;
+    let (mut gap, mut hidden) = (0usize, 0usize);
+    for k in 0..=steps {
+        let t = k as f64 / steps as f64;
+        let p = [a[0] + t * d[0], a[1] + t * d[1]];
+        if mask.get_padded(p[0].round() as isize, p[1].round() as isize) {
+            continue;
+        }
+        gap += 1;
+        let Some(axis) = grey.contrast(p[0], p[1]) else {
+            continue;
+        };
+        let flank_at = |side: f64| {
+            grey.contrast(
+                p[0] + side * flank * normal[0],
+                p[1] + side * flank * normal[1],
+            )
+        };
+        let glare = axis <= -GLARE_SIGMAS;
+        let ridge = match (flank_at(-1.0), flank_at(1.0)) {
+            (Some(left), Some(right)) => axis - left.max(right) >= RIDGE_SIGMAS,
+            _ => false,
+        };
+        if glare || ridge {
+            hidden += 1;
+        }
+    }
+    gap > 0 && hidden as f64 >= HIDDEN_SHARE * gap as f64
 }
 
 /// Every skeleton pixel with exactly one skeleton neighbour, with its outward direction (from
@@ -225,7 +287,9 @@ fn draw_bar(mask: &mut Mask, a: [f64; 2], b: [f64; 2], radius: f64) {
 mod tests {
     use super::*;
     use crate::detector::components::Components;
+    use crate::detector::graph::faint_tip::BODY_SHARE;
     use crate::detector::thinning::thin;
+    use crate::detector::{GrayImage, Polarity};
 
     fn bars(rows: &[(std::ops::Range<usize>, std::ops::Range<usize>)]) -> Mask {
         let mut mask = Mask::new(100, 40);
@@ -242,8 +306,73 @@ mod tests {
     fn bridged(mut mask: Mask) -> (usize, usize) {
         let labels = Components::label(&mask).labels;
         let skeleton = thin(&mask);
-        let n = bridge_cracks(&mut mask, &skeleton, &labels);
+        let n = bridge_cracks(&mut mask, &skeleton, &labels, None);
         (n, Components::label(&mask).info.len())
+    }
+
+    /// A dark bar 5 px wide along y 10..15 of a 100 x 40 image (background 150, noise +-3),
+    /// with x 40..60 of it shaded by `gap`: `(x, y, bar level) -> level`. Returns the image and
+    /// the mask of the bar outside the gap.
+    fn bar_with_gap(gap: impl Fn(usize, usize, i32) -> i32) -> (GrayImage, Mask) {
+        let (w, h) = (100, 40);
+        let mut state = 7u32;
+        let mut noise = move || {
+            state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            ((state >> 16) % 7) as i32 - 3
+        };
+        let mut mask = Mask::new(w, h);
+        let pixels = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let on_bar = (5..95).contains(&x) && (10..15).contains(&y);
+                let level = if on_bar { 60 } else { 150 };
+                let level = if (40..60).contains(&x) {
+                    gap(x, y, level)
+                } else {
+                    mask.set(x, y, on_bar);
+                    level
+                };
+                (level + noise()).clamp(0, 255) as u8
+            })
+            .collect();
+        (GrayImage::from_u8(w, h, pixels).unwrap(), mask)
+    }
+
+    fn bridged_seeing(image: &GrayImage, mut mask: Mask) -> usize {
+        let grey = GreyLevels {
+            image,
+            background: 150.0 / 255.0,
+            sigma: 2.0 / 255.0,
+            polarity: Polarity::Dark,
+            body_share: BODY_SHARE,
+        };
+        let labels = Components::label(&mask).labels;
+        let skeleton = thin(&mask);
+        bridge_cracks(&mut mask, &skeleton, &labels, Some(&grey))
+    }
+
+    #[test]
+    fn a_glint_that_outshines_a_fiber_is_bridged() {
+        let (image, mask) = bar_with_gap(|_, _, _| 255);
+        assert_eq!(bridged(mask.clone()), (0, 2), "too wide for a crack");
+        assert_eq!(bridged_seeing(&image, mask), 1);
+    }
+
+    #[test]
+    fn a_fiber_lifted_over_the_threshold_by_a_glint_is_bridged() {
+        // The glint adds 80 levels: the bar reads 140, under the background, but no longer
+        // dark enough for the mask, and the pixels beside it read 230.
+        let (image, mask) = bar_with_gap(|_, _, level| level + 80);
+        assert_eq!(bridged_seeing(&image, mask), 1);
+    }
+
+    #[test]
+    fn a_gap_of_background_is_not_bridged_however_well_the_ends_face() {
+        let (image, mask) = bar_with_gap(|_, _, _| 150);
+        assert_eq!(bridged_seeing(&image, mask), 0);
+        // Nor is a glint beside the gap rather than over it.
+        let (image, mask) = bar_with_gap(|_, y, _| if y < 9 { 255 } else { 150 });
+        assert_eq!(bridged_seeing(&image, mask), 0);
     }
 
     #[test]

@@ -71,19 +71,6 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
         (graph.segmentation, Some(levels))
     };
     let mut segmentation = segmentation;
-    let mut skeleton = thin(&segmentation.mask);
-    if config.graph.bridge_cracks {
-        let mut mask = segmentation.mask.clone();
-        if bridge_cracks(&mut mask, &skeleton, &segmentation.components.labels) > 0 {
-            let components =
-                Components::label(&fill_holes(&mask)).into_filtered(config.min_object_pixels, 0.0);
-            let joined = components.mask();
-            skeleton = rethin_changed(skeleton, &segmentation.mask, &joined, &components);
-            segmentation.mask = joined;
-            segmentation.components = components;
-        }
-    }
-    let components = &segmentation.components;
     let grey = levels
         .as_ref()
         .map(|(tip_image, background, sigma, body_share)| GreyLevels {
@@ -93,6 +80,20 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
             polarity: segmentation.polarity,
             body_share: *body_share,
         });
+    let mut skeleton = thin(&segmentation.mask);
+    if config.graph.bridge_cracks {
+        let mut mask = segmentation.mask.clone();
+        let labels = &segmentation.components.labels;
+        if bridge_cracks(&mut mask, &skeleton, labels, grey.as_ref()) > 0 {
+            let components =
+                Components::label(&fill_holes(&mask)).into_filtered(config.min_object_pixels, 0.0);
+            let joined = components.mask();
+            skeleton = rethin_changed(skeleton, &segmentation.mask, &joined, &components);
+            segmentation.mask = joined;
+            segmentation.components = components;
+        }
+    }
+    let components = &segmentation.components;
     let params = config.graph.in_pixels(config.meters_per_pixel);
     let min_length_px = config.graph.shortest_fiber_px(config.meters_per_pixel);
     let mut fibers = Vec::new();
@@ -247,7 +248,7 @@ mod tests {
         let labels = Components::label(&mask).labels;
         let skeleton = thin(&mask);
         let mut bridged = mask.clone();
-        assert_eq!(bridge_cracks(&mut bridged, &skeleton, &labels), 2);
+        assert_eq!(bridge_cracks(&mut bridged, &skeleton, &labels, None), 2);
         let components = Components::label(&fill_holes(&bridged)).into_filtered(5, 0.0);
         let after = components.mask();
         assert_ne!(after, bridged, "filling closed the hole");

@@ -68,8 +68,8 @@ impl GreyLevels<'_> {
         Some(top * (1.0 - fy) + bottom * fy)
     }
 
-    /// The fiber-side contrast at `(x, y)`, in noise deviations.
-    fn contrast(&self, x: f64, y: f64) -> Option<f64> {
+    /// The fiber-side contrast at `(x, y)`, in noise deviations, or `None` outside the image.
+    pub fn contrast(&self, x: f64, y: f64) -> Option<f64> {
         let v = self.intensity(x, y)?;
         let towards_fiber = match self.polarity {
             Polarity::Light => v - self.background,
