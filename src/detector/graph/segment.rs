@@ -20,8 +20,9 @@
 //!   3x3 mean ([`tight_mask`](super::tight_mask)), and faint tips are followed in that image.
 //!   Otherwise Otsu's mask is used as the paper does, with two safeguards for bright specular
 //!   reflections, which the paper's images did not have: the fibers' side of the background is
-//!   the one with more pixels far ([`TAIL_SIGMAS`] deviations) from it, not the smaller side of
-//!   Otsu's split, and when Otsu splits the background from the reflections, its level is
+//!   decided by the pixels far ([`TAIL_SIGMAS`] deviations) from it, dark unless the light ones
+//!   outnumber the dark ones [`LIGHT_MAJORITY`] times, not by the smaller side of Otsu's split,
+//!   and when Otsu splits the background from the reflections, its level is
 //!   taken again on the fibers' side of the background only.
 
 use std::borrow::Cow;
@@ -42,9 +43,27 @@ pub const BLOCK: usize = 16;
 /// fiber at the cell's zooms, narrower than a droplet's gradient).
 pub const GRID_WINDOW: usize = 9;
 
-/// Deviations from the background beyond which a pixel surely belongs to an object, not to noise:
-/// the side of the background with more of them is the fibers' side.
+/// Deviations from the background beyond which a pixel surely belongs to an object, not to noise;
+/// their counts on either side decide the fibers' side ([`LIGHT_MAJORITY`]).
 pub const TAIL_SIGMAS: f32 = 6.0;
+
+/// How many times more surely-object pixels the light side needs than the dark side for the
+/// fibers to be taken as light. Light from a specular glint adds to a bright-field image, and
+/// on a wet sample the glints can cover as much of it as the fibers do; nothing comparable
+/// darkens a dark-field image, whose light fibers outnumber its dark pixels a thousandfold.
+pub const LIGHT_MAJORITY: u64 = 10;
+
+/// The fibers' side from the counts of surely-object pixels on either side of the background;
+/// `None` when there are none (a faint image).
+fn fibers_side(darker: u64, lighter: u64) -> Option<Polarity> {
+    if darker == 0 && lighter == 0 {
+        None
+    } else if lighter > LIGHT_MAJORITY.saturating_mul(darker) {
+        Some(Polarity::Light)
+    } else {
+        Some(Polarity::Dark)
+    }
+}
 
 /// What [`segment_graph`] decided, with the segmentation.
 #[derive(Clone, Debug, PartialEq)]
@@ -281,12 +300,9 @@ fn fiber_side_threshold(image: &GrayImage, setting: Polarity, noise: NoiseLevel)
             let lighter: u64 = counts[(median_bin + tail_bins + 1).min(bins)..]
                 .iter()
                 .sum();
-            match darker.cmp(&lighter) {
-                std::cmp::Ordering::Greater => Polarity::Dark,
-                std::cmp::Ordering::Less => Polarity::Light,
-                // No object pixels either way (a faint image): the paper's minority rule.
-                std::cmp::Ordering::Equal => minority_side(image, &counts, otsu_level),
-            }
+            // No object pixels either way (a faint image): the paper's minority rule.
+            fibers_side(darker, lighter)
+                .unwrap_or_else(|| minority_side(image, &counts, otsu_level))
         }
         forced => forced,
     };
@@ -340,19 +356,12 @@ fn faint_fibers(unit: &[f32], width: usize, height: usize, config: &DetectorConf
     let weak = params.faint_grow_sigmas as f32 * sigma;
     let polarity = match config.polarity {
         Polarity::Auto => {
-            let darker = smoothed
-                .iter()
-                .filter(|&&v| v < noise.median - seed)
-                .count();
-            let lighter = smoothed
-                .iter()
-                .filter(|&&v| v > noise.median + seed)
-                .count();
-            if lighter > darker {
-                Polarity::Light
-            } else {
-                Polarity::Dark
-            }
+            let count = |beyond: &dyn Fn(f32) -> bool| {
+                smoothed.iter().filter(|&&v| beyond(v)).count() as u64
+            };
+            let darker = count(&|v| v < noise.median - seed);
+            let lighter = count(&|v| v > noise.median + seed);
+            fibers_side(darker, lighter).unwrap_or(Polarity::Dark)
         }
         forced => forced,
     };
@@ -806,9 +815,19 @@ mod tests {
 
     #[test]
     fn bright_reflections_do_not_make_the_fibers_light() {
-        // A dark bar (240x8 px, 40 levels) and two saturated specular spots (radius 14, 1230 px
-        // together, 75 levels) on a noisy background: Otsu splits the background from the
-        // spots, and the smaller side of that split is the spots.
+        // Two spots of radius 14, 1230 px together against the bar's 1920: Otsu splits the
+        // background from the spots, and the smaller side of that split is the spots.
+        let image = bar_and_glints(14.0);
+        assert_dark_bar_found(&image);
+        // Otsu alone takes the spots.
+        assert_eq!(threshold(&image, Polarity::Auto).polarity, Polarity::Light);
+        // Spots of radius 30 cover three times the bar's pixels: still glints, not fibers.
+        assert_dark_bar_found(&bar_and_glints(30.0));
+    }
+
+    /// A dark bar (240x8 px, 40 levels) and two saturated specular spots (75 levels) of
+    /// `radius` on a noisy background.
+    fn bar_and_glints(radius: f64) -> GrayImage {
         let (w, h) = (320, 200);
         let mut state = 7u32;
         let pixels = (0..w * h)
@@ -816,8 +835,9 @@ mod tests {
                 state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
                 let noise = f64::from((state >> 16) % 5) - 2.0;
                 let (x, y) = (i % w, i / w);
-                let spot =
-                    |cx: f64, cy: f64| (x as f64 - cx).powi(2) + (y as f64 - cy).powi(2) <= 196.0;
+                let spot = |cx: f64, cy: f64| {
+                    (x as f64 - cx).powi(2) + (y as f64 - cy).powi(2) <= radius * radius
+                };
                 let bar = (40..280).contains(&x) && (96..104).contains(&y);
                 let value = if spot(60.0, 40.0) || spot(250.0, 160.0) {
                     255.0
@@ -829,15 +849,16 @@ mod tests {
                 (value + noise).clamp(0.0, 255.0) as u8
             })
             .collect();
-        let image = GrayImage::from_u8(w, h, pixels).unwrap();
-        let s = segment_graph(&image, &DetectorConfig::default());
+        GrayImage::from_u8(w, h, pixels).unwrap()
+    }
+
+    fn assert_dark_bar_found(image: &GrayImage) {
+        let s = segment_graph(image, &DetectorConfig::default());
         assert_eq!(s.segmentation.polarity, Polarity::Dark);
         assert_eq!(s.segmentation.info().len(), 1);
         let bar = &s.segmentation.info()[0];
         assert_eq!((bar.bbox.x, bar.bbox.width), (40, 240));
         assert_eq!((bar.bbox.y, bar.bbox.height), (96, 8));
-        // Otsu alone takes the spots.
-        assert_eq!(threshold(&image, Polarity::Auto).polarity, Polarity::Light);
     }
 
     #[test]
