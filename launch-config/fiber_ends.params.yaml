@@ -81,6 +81,8 @@
         auto_background: true
         # Join two objects whose ends face each other across a crack narrower than the fiber.
         bridge_cracks: true
+        # Dark fibers: take the light that specular glints add off the image first.
+        remove_glare: true
         # Relative background range (max - min) / max above which it is corrected.
         uneven_lighting_threshold: 0.02
         # Otsu closer to the background than this many noise deviations: faint fibers,

@@ -132,6 +132,10 @@ pub struct GraphParams {
     /// Join two objects whose skeleton ends face each other across a gap narrower than the
     /// fiber (a crack or a light spot broke one fiber in two). Default `true`.
     pub bridge_cracks: bool,
+    /// When fibers are dark and the image has light objects too, take the light that specular
+    /// glints add off the image before thresholding, so that fibers under a glint's fringe are
+    /// found whole. Default `true`.
+    pub remove_glare: bool,
     /// Relative range `(max - min) / max` of the background estimate above which the image is
     /// corrected. Default `0.02`: a dry image's vignetting of a few percent already darkens its
     /// corners as much as a faint fiber (absorbance 7-20 %) darkens the background, and Otsu then
@@ -179,6 +183,7 @@ impl Default for GraphParams {
             min_aspect_ratio: 3.0,
             auto_background: true,
             bridge_cracks: true,
+            remove_glare: true,
             uneven_lighting_threshold: 0.02,
             faint_separation_sigmas: 6.0,
             faint_seed_sigmas: 5.0,

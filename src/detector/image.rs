@@ -84,6 +84,15 @@ impl GrayImage {
         }
     }
 
+    /// Whether the sample at `index` (row-major) is the largest the format holds: the sensor
+    /// clipped it. `false` outside the image.
+    pub fn is_saturated(&self, index: usize) -> bool {
+        match self {
+            GrayImage::U8 { pixels, .. } => pixels.get(index) == Some(&u8::MAX),
+            GrayImage::U16 { pixels, .. } => pixels.get(index) == Some(&u16::MAX),
+        }
+    }
+
     /// The samples scaled to [0, 1] (0 = black), as MATLAB's `im2double` does.
     pub fn to_unit_f32(&self) -> Vec<f32> {
         match self {

@@ -5,7 +5,7 @@
 use super::{GrayImage, Mask, Polarity};
 
 /// Number of histogram bins `graythresh` uses.
-const BINS: usize = 256;
+pub const BINS: usize = 256;
 
 /// The 256-bin histogram MATLAB `imhist(I, 256)` makes after `graythresh`'s
 /// `im2uint8`: 8-bit values are their own bin; a 16-bit value `v` goes to

@@ -47,7 +47,6 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
         ..config.clone()
     };
     let config = &segmentation_config;
-    // The grey levels faint tips are followed in: those of the segmentation's own image.
     let (segmentation, levels) = if config.graph.hysteresis_weak_fraction > 0.0 {
         let weak = config.graph.hysteresis_weak_fraction;
         (
@@ -56,35 +55,46 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
         )
     } else {
         let graph = segment_graph(image, config);
-        let body_share = if graph.smoothed_image.is_some() {
-            SMOOTHED_BODY_SHARE
-        } else {
-            BODY_SHARE
+        let levels = Levels {
+            body_share: if graph.smoothed_image.is_some() {
+                SMOOTHED_BODY_SHARE
+            } else {
+                BODY_SHARE
+            },
+            background: f64::from(graph.background),
+            sigma: f64::from(graph.noise_sigma),
+            smoothed: graph.smoothed_image,
+            glare_free: graph.glare_free_image,
+            corrected: graph.corrected_image,
         };
-        // Tips are followed in the smoothed image when there is one, else in the corrected one.
-        let levels = (
-            graph.smoothed_image.or(graph.corrected_image),
-            f64::from(graph.background),
-            f64::from(graph.noise_sigma),
-            body_share,
-        );
         (graph.segmentation, Some(levels))
     };
     let mut segmentation = segmentation;
-    let grey = levels
-        .as_ref()
-        .map(|(tip_image, background, sigma, body_share)| GreyLevels {
-            image: tip_image.as_ref().unwrap_or(image),
-            background: *background,
-            sigma: *sigma,
-            polarity: segmentation.polarity,
-            body_share: *body_share,
-        });
+    let polarity = segmentation.polarity;
+    let grey_in = |pick: fn(&Levels) -> Option<&GrayImage>| {
+        levels.as_ref().map(|levels| GreyLevels {
+            image: pick(levels).unwrap_or(image),
+            background: levels.background,
+            sigma: levels.sigma,
+            polarity,
+            body_share: levels.body_share,
+        })
+    };
+    // Tips are followed in the image the fibers were found in, smoothed when they were faint.
+    // Gaps are judged with the glare left in: a glint that hides a fiber is what tells its gap
+    // from plain background.
+    let grey = grey_in(|l| {
+        l.smoothed
+            .as_ref()
+            .or(l.glare_free.as_ref())
+            .or(l.corrected.as_ref())
+    });
+    let gap_grey = grey_in(|l| l.smoothed.as_ref().or(l.corrected.as_ref()));
     let mut skeleton = thin(&segmentation.mask);
     if config.graph.bridge_cracks {
         let mut mask = segmentation.mask.clone();
         let labels = &segmentation.components.labels;
-        if bridge_cracks(&mut mask, &skeleton, labels, grey.as_ref()) > 0 {
+        if bridge_cracks(&mut mask, &skeleton, labels, gap_grey.as_ref()) > 0 {
             let components =
                 Components::label(&fill_holes(&mask)).into_filtered(config.min_object_pixels, 0.0);
             let joined = components.mask();
@@ -139,6 +149,19 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
         fibers_dark: segmentation.polarity == Polarity::Dark,
         fibers,
     }
+}
+
+/// The images of a segmentation, and their grey levels, that the graph analysis reads.
+struct Levels {
+    /// The 3x3 mean the faint fibers were cut back in.
+    smoothed: Option<GrayImage>,
+    /// The image with the glare taken off, that the fibers were found in.
+    glare_free: Option<GrayImage>,
+    /// The flat-field corrected image.
+    corrected: Option<GrayImage>,
+    background: f64,
+    sigma: f64,
+    body_share: f64,
 }
 
 /// The skeleton of `after` from the skeleton of `before`: the objects that bridging changed

@@ -2,12 +2,14 @@
 //! skeleton graph, tip extension, entanglement, grasp points and fiber measurements; beyond the
 //! paper (issue 6). [`analyse_component`] runs it on one connected component.
 
+pub mod box_blur;
 pub mod bridge;
 pub mod detect;
 pub mod distance;
 pub mod entangle;
 pub mod faint_tip;
 pub mod geodesic;
+pub mod glare;
 pub mod hysteresis;
 pub mod measure;
 pub mod prune;

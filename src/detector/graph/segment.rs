@@ -29,11 +29,13 @@ use std::borrow::Cow;
 
 use crate::detector::components::Components;
 use crate::detector::fill_holes::fill_holes_in;
+use crate::detector::graph::box_blur::{box_blur, box_blur_in_place};
+use crate::detector::graph::glare::remove_glare;
 use crate::detector::graph::hysteresis::grow;
 use crate::detector::graph::tight_mask::tighten;
 use crate::detector::segment::{background_corrected, Segmentation};
 use crate::detector::threshold::{
-    histogram, minority_side, otsu_level_from_histogram, split_at_level, Thresholded,
+    histogram, minority_side, otsu_level_from_histogram, split_at_level, Thresholded, BINS,
 };
 use crate::detector::{DetectorConfig, GrayImage, Mask, Polarity};
 
@@ -65,6 +67,10 @@ fn fibers_side(darker: u64, lighter: u64) -> Option<Polarity> {
     }
 }
 
+/// Surely light pixels (see [`TAIL_SIGMAS`]) an image of dark fibers needs before glare is
+/// looked for: a few hot pixels are not worth a closing of the whole frame.
+pub const MIN_GLARE_PIXELS: u64 = 16;
+
 /// What [`segment_graph`] decided, with the segmentation.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GraphSegmentation {
@@ -73,9 +79,12 @@ pub struct GraphSegmentation {
     pub unevenness: f64,
     /// Whether the fibers were found as faint ones (noise-aware hysteresis) instead of by Otsu.
     pub faint: bool,
-    /// The flat-field corrected image the fibers were found in, when it was corrected
-    /// (automatically or by `median_window`).
+    /// The flat-field corrected image, when it was corrected (automatically or by
+    /// `median_window`).
     pub corrected_image: Option<GrayImage>,
+    /// The corrected image (or the input) with the light of specular glints taken off
+    /// ([`remove_glare`]), when it had any: the fibers were found in it.
+    pub glare_free_image: Option<GrayImage>,
     /// The 3x3 mean of the image the fibers were found in, when they were found as faint ones:
     /// faint tips are followed in it, where single pixels are too noisy to follow.
     pub smoothed_image: Option<GrayImage>,
@@ -134,9 +143,34 @@ pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegment
     } else {
         (Cow::Borrowed(image), 0.0)
     };
-    let input = &corrected_image;
-    let noise = NoiseLevel::of_image(input);
-    let otsu = fiber_side_threshold(input, config.polarity, noise);
+    let noise = NoiseLevel::of_image(&corrected_image);
+    let counts = histogram(&corrected_image);
+    let sides = SideCounts::of(&counts, noise);
+    let polarity = fibers_polarity(&corrected_image, &counts, sides, config.polarity);
+    let glare_removed =
+        if params.remove_glare && polarity == Polarity::Dark && sides.lighter >= MIN_GLARE_PIXELS {
+            remove_glare(&corrected_image, image, noise.median, noise.sigma)
+        } else {
+            None
+        };
+    let visible = (noise, counts);
+    let (input, noise, counts) = match &glare_removed {
+        Some(removed) => (removed, NoiseLevel::of_image(removed), histogram(removed)),
+        None => (corrected_image.as_ref(), noise, counts),
+    };
+    let mut otsu = fiber_side_threshold(input, counts, polarity, noise);
+    if glare_removed.is_some() {
+        // Taking the glare off also deepens the background between two glints close together,
+        // and nothing in the pixels tells it from a fiber under glare: what was found only
+        // without the glare is kept where it grows out of an object seen with the glare in.
+        let (noise, counts) = visible;
+        let seen = fiber_side_threshold(&corrected_image, counts, polarity, noise).fibers;
+        let mut either = otsu.fibers;
+        for (e, &v) in either.data.iter_mut().zip(&seen.data) {
+            *e |= v;
+        }
+        otsu.fibers = grow(&seen, &either);
+    }
     let otsu_gap = (f64::from(noise.median) - otsu.level).abs();
     let faint = otsu_gap < params.faint_separation_sigmas * f64::from(noise.sigma);
     let (mask, polarity, smoothed) = if faint {
@@ -174,6 +208,7 @@ pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegment
             Cow::Owned(image) => Some(image),
             Cow::Borrowed(_) => None,
         },
+        glare_free_image: glare_removed,
         smoothed_image: smoothed.map(|s| s.image),
     }
 }
@@ -287,25 +322,55 @@ fn sample_step(pixels: usize) -> usize {
     (pixels / 200_000).max(1)
 }
 
-/// Otsu's threshold on the fibers' side of the background (see the module documentation).
-fn fiber_side_threshold(image: &GrayImage, setting: Polarity, noise: NoiseLevel) -> Thresholded {
-    let mut counts = histogram(image);
-    let bins = counts.len();
-    let median_bin = ((noise.median * 255.0).round() as usize).min(bins - 1);
-    let tail_bins = ((TAIL_SIGMAS * noise.sigma * 255.0).ceil() as usize).max(1);
-    let otsu_level = otsu_level_from_histogram(&counts);
-    let polarity = match setting {
-        Polarity::Auto => {
-            let darker: u64 = counts[..median_bin.saturating_sub(tail_bins)].iter().sum();
-            let lighter: u64 = counts[(median_bin + tail_bins + 1).min(bins)..]
+/// How many pixels lie surely ([`TAIL_SIGMAS`] deviations) darker and lighter than the
+/// background.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct SideCounts {
+    darker: u64,
+    lighter: u64,
+}
+
+impl SideCounts {
+    fn of(counts: &[u64; BINS], noise: NoiseLevel) -> SideCounts {
+        let median_bin = SideCounts::median_bin(noise);
+        let tail_bins = ((TAIL_SIGMAS * noise.sigma * 255.0).ceil() as usize).max(1);
+        SideCounts {
+            darker: counts[..median_bin.saturating_sub(tail_bins)].iter().sum(),
+            lighter: counts[(median_bin + tail_bins + 1).min(BINS)..]
                 .iter()
-                .sum();
-            // No object pixels either way (a faint image): the paper's minority rule.
-            fibers_side(darker, lighter)
-                .unwrap_or_else(|| minority_side(image, &counts, otsu_level))
+                .sum(),
         }
+    }
+
+    fn median_bin(noise: NoiseLevel) -> usize {
+        ((noise.median * 255.0).round() as usize).min(BINS - 1)
+    }
+}
+
+/// The fibers' side of the background: `setting` unless it is `Auto`, else decided by `sides`
+/// ([`fibers_side`]), and by the paper's minority rule when no pixel lies surely on either side.
+fn fibers_polarity(
+    image: &GrayImage,
+    counts: &[u64; BINS],
+    sides: SideCounts,
+    setting: Polarity,
+) -> Polarity {
+    match setting {
+        Polarity::Auto => fibers_side(sides.darker, sides.lighter)
+            .unwrap_or_else(|| minority_side(image, counts, otsu_level_from_histogram(counts))),
         forced => forced,
-    };
+    }
+}
+
+/// Otsu's threshold on the fibers' side of the background (see the module documentation).
+fn fiber_side_threshold(
+    image: &GrayImage,
+    mut counts: [u64; BINS],
+    polarity: Polarity,
+    noise: NoiseLevel,
+) -> Thresholded {
+    let median_bin = SideCounts::median_bin(noise);
+    let otsu_level = otsu_level_from_histogram(&counts);
     let light = polarity == Polarity::Light;
     let mut level = otsu_level;
     let median = f64::from(noise.median);
@@ -402,61 +467,6 @@ fn faint_fibers(unit: &[f32], width: usize, height: usize, config: &DetectorConf
             image,
             noise: light_noise,
         },
-    }
-}
-
-/// Mean over the `(2 radius + 1)`-square around each pixel, edges replicated.
-fn box_blur(values: &[f32], width: usize, height: usize, radius: usize) -> Vec<f32> {
-    let mut out = values.to_vec();
-    box_blur_in_place(&mut out, width, height, radius);
-    out
-}
-
-/// [`box_blur`] in place: running sums, so the cost does not depend on the radius; the column
-/// pass runs over whole rows and keeps the `radius + 1` rows it has overwritten but still has to
-/// subtract in a ring, so memory is read in order and nothing image-sized is allocated.
-fn box_blur_in_place(values: &mut [f32], width: usize, height: usize, radius: usize) {
-    if width == 0 || height == 0 {
-        return;
-    }
-    let scale = 1.0 / (2 * radius + 1) as f32;
-    let r = radius as isize;
-    let mut line = vec![0.0f32; width];
-    for row in values.chunks_exact_mut(width) {
-        line.copy_from_slice(row);
-        let at = |i: isize| line[i.clamp(0, width as isize - 1) as usize];
-        let mut sum: f32 = (-r..=r).map(at).sum();
-        for (i, out) in (0..).zip(row.iter_mut()) {
-            *out = sum * scale;
-            sum += at(i + r + 1) - at(i - r);
-        }
-    }
-    let last = height - 1;
-    let mut sums = vec![0.0f32; width];
-    for y in -r..=r {
-        let row = &values[y.clamp(0, last as isize) as usize * width..][..width];
-        for (s, &v) in sums.iter_mut().zip(row) {
-            *s += v;
-        }
-    }
-    // Slot `y % (radius + 1)` holds row y as it was before it was overwritten.
-    let slots = radius + 1;
-    let mut ring = vec![0.0f32; slots * width];
-    for y in 0..height {
-        let row = y * width..(y + 1) * width;
-        ring[(y % slots) * width..][..width].copy_from_slice(&values[row.clone()]);
-        for (out, &s) in values[row].iter_mut().zip(&sums) {
-            *out = s * scale;
-        }
-        if y == last {
-            break;
-        }
-        // Rows below y are still as the row pass left them; rows above it are in the ring.
-        let entering = (y + radius + 1).min(last) * width;
-        let leaving = (y.saturating_sub(radius) % slots) * width;
-        for (k, s) in sums.iter_mut().enumerate() {
-            *s += values[entering + k] - ring[leaving + k];
-        }
     }
 }
 
@@ -852,6 +862,59 @@ mod tests {
         GrayImage::from_u8(w, h, pixels).unwrap()
     }
 
+    /// A dark bar (240x8 px, 60 levels) under the glints `(x, y, sigma, levels)` added to it,
+    /// on a noisy background.
+    fn bar_under_glints(glints: &[(f64, f64, f64, f64)]) -> GrayImage {
+        let (w, h) = (320, 200);
+        let mut state = 3u32;
+        let pixels = (0..w * h)
+            .map(|i| {
+                state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                let noise = f64::from((state >> 16) % 5) - 2.0;
+                let (x, y) = ((i % w) as f64, (i / w) as f64);
+                let bar = (40.0..280.0).contains(&x) && (96.0..104.0).contains(&y);
+                let glare: f64 = glints
+                    .iter()
+                    .map(|&(gx, gy, sigma, levels)| {
+                        let r2 = (x - gx).powi(2) + (y - gy).powi(2);
+                        levels * (-0.5 * r2 / (sigma * sigma)).exp()
+                    })
+                    .sum();
+                let value = if bar { 90.0 } else { 150.0 } + glare + noise;
+                value.clamp(0.0, 255.0) as u8
+            })
+            .collect();
+        GrayImage::from_u8(w, h, pixels).unwrap()
+    }
+
+    #[test]
+    fn a_fiber_under_a_glint_is_found_whole() {
+        // The glint lifts the bar's far end above the background.
+        let image = bar_under_glints(&[(235.0, 100.0, 25.0, 90.0)]);
+        let s = segment_graph(&image, &DetectorConfig::default());
+        assert!(s.glare_free_image.is_some());
+        assert_dark_bar_found(&image);
+        let mut config = DetectorConfig::default();
+        config.graph.remove_glare = false;
+        let kept_in = segment_graph(&image, &config);
+        let longest = kept_in
+            .segmentation
+            .info()
+            .iter()
+            .map(|c| c.bbox.width)
+            .max();
+        assert!(longest < Some(200), "{longest:?}");
+    }
+
+    #[test]
+    fn the_background_between_two_glints_does_not_become_a_fiber() {
+        // 40 px apart, each 12 px wide: the closing spans the dip between them.
+        let image = bar_under_glints(&[(110.0, 40.0, 12.0, 90.0), (150.0, 40.0, 12.0, 90.0)]);
+        let s = segment_graph(&image, &DetectorConfig::default());
+        assert!(s.glare_free_image.is_some());
+        assert_dark_bar_found(&image);
+    }
+
     fn assert_dark_bar_found(image: &GrayImage) {
         let s = segment_graph(image, &DetectorConfig::default());
         assert_eq!(s.segmentation.polarity, Polarity::Dark);
@@ -973,51 +1036,5 @@ mod tests {
         let n = NoiseLevel::of(&values);
         assert_eq!(n.median, 3.0);
         assert!((n.sigma - 1.4826 * 2.0).abs() < 1e-5);
-    }
-
-    #[test]
-    fn box_blur_keeps_flat_images_and_spreads_a_spike() {
-        let mut v = vec![1.0f32; 49];
-        assert!(box_blur(&v, 7, 7, 2)
-            .iter()
-            .all(|&x| (x - 1.0).abs() < 1e-6));
-        v[24] = 26.0;
-        let b = box_blur(&v, 7, 7, 2);
-        assert!((b[24] - 2.0).abs() < 1e-5);
-        assert!((b[0] - 1.0).abs() < 1e-6);
-    }
-
-    #[test]
-    fn box_blur_equals_the_mean_over_each_window_with_edges_replicated() {
-        let mut state = 7u32;
-        for (width, height, radius) in [(9, 6, 1), (7, 5, 2), (4, 3, 2), (1, 8, 3), (6, 1, 1)] {
-            let values: Vec<f32> = (0..width * height)
-                .map(|_| {
-                    state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
-                    ((state >> 16) % 100) as f32
-                })
-                .collect();
-            let at = |x: isize, y: isize| {
-                let x = x.clamp(0, width as isize - 1) as usize;
-                let y = y.clamp(0, height as isize - 1) as usize;
-                values[y * width + x]
-            };
-            let r = radius as isize;
-            let blurred = box_blur(&values, width, height, radius);
-            for y in 0..height as isize {
-                for x in 0..width as isize {
-                    let sum: f32 = (-r..=r)
-                        .flat_map(|dy| (-r..=r).map(move |dx| (dx, dy)))
-                        .map(|(dx, dy)| at(x + dx, y + dy))
-                        .sum();
-                    let expected = sum / ((2 * r + 1) * (2 * r + 1)) as f32;
-                    let got = blurred[y as usize * width + x as usize];
-                    assert!(
-                        (got - expected).abs() < 1e-3,
-                        "{width}x{height} r {radius}: {got} vs {expected}"
-                    );
-                }
-            }
-        }
     }
 }
