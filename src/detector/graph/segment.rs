@@ -153,7 +153,7 @@ pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegment
         } else {
             None
         };
-    let visible = (noise, counts);
+    let (visible_noise, visible_counts) = (noise, counts);
     let (input, noise, counts) = match &glare_removed {
         Some(removed) => (removed, NoiseLevel::of_image(removed), histogram(removed)),
         None => (corrected_image.as_ref(), noise, counts),
@@ -163,13 +163,8 @@ pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegment
         // Taking the glare off also deepens the background between two glints close together,
         // and nothing in the pixels tells it from a fiber under glare: what was found only
         // without the glare is kept where it grows out of an object seen with the glare in.
-        let (noise, counts) = visible;
-        let seen = fiber_side_threshold(&corrected_image, counts, polarity, noise).fibers;
-        let mut either = otsu.fibers;
-        for (e, &v) in either.data.iter_mut().zip(&seen.data) {
-            *e |= v;
-        }
-        otsu.fibers = grow(&seen, &either);
+        let seen = fiber_side_threshold(&corrected_image, visible_counts, polarity, visible_noise);
+        otsu.fibers = grow(&seen.fibers, &otsu.fibers);
     }
     let otsu_gap = (f64::from(noise.median) - otsu.level).abs();
     let faint = otsu_gap < params.faint_separation_sigmas * f64::from(noise.sigma);
