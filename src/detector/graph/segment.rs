@@ -833,49 +833,49 @@ mod tests {
     /// A dark bar (240x8 px, 40 levels) and two saturated specular spots (75 levels) of
     /// `radius` on a noisy background.
     fn bar_and_glints(radius: f64) -> GrayImage {
-        let (w, h) = (320, 200);
-        let mut state = 7u32;
-        let pixels = (0..w * h)
-            .map(|i| {
-                state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
-                let noise = f64::from((state >> 16) % 5) - 2.0;
-                let (x, y) = (i % w, i / w);
-                let spot = |cx: f64, cy: f64| {
-                    (x as f64 - cx).powi(2) + (y as f64 - cy).powi(2) <= radius * radius
-                };
-                let bar = (40..280).contains(&x) && (96..104).contains(&y);
-                let value = if spot(60.0, 40.0) || spot(250.0, 160.0) {
-                    255.0
-                } else if bar {
-                    140.0
-                } else {
-                    180.0
-                };
-                (value + noise).clamp(0.0, 255.0) as u8
-            })
-            .collect();
-        GrayImage::from_u8(w, h, pixels).unwrap()
+        noisy_scene(7, |x, y| {
+            let spot = |cx: f64, cy: f64| (x - cx).powi(2) + (y - cy).powi(2) <= radius * radius;
+            if spot(60.0, 40.0) || spot(250.0, 160.0) {
+                255.0
+            } else if on_bar(x, y) {
+                140.0
+            } else {
+                180.0
+            }
+        })
     }
 
     /// A dark bar (240x8 px, 60 levels) under the glints `(x, y, sigma, levels)` added to it,
     /// on a noisy background.
     fn bar_under_glints(glints: &[(f64, f64, f64, f64)]) -> GrayImage {
+        noisy_scene(3, |x, y| {
+            let glare: f64 = glints
+                .iter()
+                .map(|&(gx, gy, sigma, levels)| {
+                    let r2 = (x - gx).powi(2) + (y - gy).powi(2);
+                    levels * (-0.5 * r2 / (sigma * sigma)).exp()
+                })
+                .sum();
+            let base = if on_bar(x, y) { 90.0 } else { 150.0 };
+            base + glare
+        })
+    }
+
+    /// Whether `(x, y)` lies on the 240x8 px bar of the scenes above.
+    fn on_bar(x: f64, y: f64) -> bool {
+        (40.0..280.0).contains(&x) && (96.0..104.0).contains(&y)
+    }
+
+    /// A 320x200 image of `scene(x, y)` levels plus deterministic noise of +-2 levels drawn
+    /// from `seed`.
+    fn noisy_scene(seed: u32, scene: impl Fn(f64, f64) -> f64) -> GrayImage {
         let (w, h) = (320, 200);
-        let mut state = 3u32;
+        let mut state = seed;
         let pixels = (0..w * h)
             .map(|i| {
                 state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
                 let noise = f64::from((state >> 16) % 5) - 2.0;
-                let (x, y) = ((i % w) as f64, (i / w) as f64);
-                let bar = (40.0..280.0).contains(&x) && (96.0..104.0).contains(&y);
-                let glare: f64 = glints
-                    .iter()
-                    .map(|&(gx, gy, sigma, levels)| {
-                        let r2 = (x - gx).powi(2) + (y - gy).powi(2);
-                        levels * (-0.5 * r2 / (sigma * sigma)).exp()
-                    })
-                    .sum();
-                let value = if bar { 90.0 } else { 150.0 } + glare + noise;
+                let value = scene((i % w) as f64, (i / w) as f64) + noise;
                 value.clamp(0.0, 255.0) as u8
             })
             .collect();
