@@ -487,6 +487,10 @@ fn describe(
     let frame = [all_objects.width, all_objects.height];
     // From the component's crop to image coordinates.
     let shift = |p: [f64; 2]| [p[0] + offset[0], p[1] + offset[1]];
+    let in_view = |x: isize, y: isize| {
+        let [ix, iy] = shift([x as f64, y as f64]);
+        ix >= 0.0 && iy >= 0.0 && ix < frame[0] as f64 && iy < frame[1] as f64
+    };
     let extend = |from_start: bool| -> [f64; 2] {
         let k = if from_start { 0 } else { 1 };
         let end = if from_start {
@@ -502,8 +506,16 @@ fn describe(
         } else {
             pixels.iter().rev().copied().collect()
         };
-        let at_mask_edge = tip::extend_tip(comp, &inward, fit, reach, width);
+        let at_mask_edge = tip::extend_tip(comp, &in_view, &inward, fit, reach, width);
         let at_edge = shift(at_mask_edge.tip);
+        if std::env::var("TIPDBG").is_ok() {
+            eprintln!(
+                "TIPDBG start {:?} tip {:?} dir {:?} width {width}",
+                shift(as_f64(end)),
+                at_edge,
+                at_mask_edge.direction
+            );
+        }
         let found = match grey {
             Some(grey) if at_mask_edge.direction != [0.0, 0.0] => {
                 let faint_reach = params.max_tip_extension_widths * width;

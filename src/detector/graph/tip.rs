@@ -112,10 +112,15 @@ pub fn end_tangent(centreline: &[[usize; 2]], fit_length: f64) -> Option<[f64; 2
     end_direction(centreline, fit_length).map(|(d, _)| d)
 }
 
-/// How many pixels outside the fiber's core (pixels whose eight neighbours are all in the mask)
-/// the end-face search may walk: enough for the rim of the body, too few to run out along a
-/// fibril tail.
-const MAX_THIN_RUN: u8 = 2;
+/// Fiber widths per pixel of the core's half side: the end-face search counts a pixel as the
+/// fiber's core when the square of half side `max(1, width / CORE_WIDTHS_PER_PX)` around it lies
+/// in the mask. A fibril tail a few pixels wide is then rim, not core, however wide the fiber is,
+/// while a thin fiber keeps a core of its own (its 3x3 neighbourhoods).
+const CORE_WIDTHS_PER_PX: f64 = 8.0;
+
+/// How many pixels beyond the core's rim (as thick as the core's half side) the end-face search
+/// may walk: enough for the rim of the body, too few to run out along a fibril tail.
+const MAX_THIN_RUN: usize = 1;
 
 /// Pixels beyond half the fiber's width from the end's axis where an end face may still lie (the
 /// tangent is a few degrees off, edges are rasterised).
@@ -129,7 +134,8 @@ const STEP: f64 = 0.25;
 /// arc, at most `max_extension` pixels away). Where no end face is found, the end is marched
 /// along the tangent (bent by the measured curvature) to where the bilinear mask drops below
 /// 0.5. `component` must hold only the fiber's own component, so the tip never runs into a
-/// neighbour.
+/// neighbour; `in_view(x, y)` tells the pixels of `component`'s frame that lie in the image (a
+/// fiber cut by the image's border goes on beyond it).
 ///
 /// ```
 /// use fiber_ends::detector::Mask;
@@ -138,12 +144,13 @@ const STEP: f64 = 0.25;
 /// let mut bar = Mask::new(15, 7);
 /// for y in 1..6 { for x in 1..13 { bar.set(x, y, true); } }
 /// let centreline: Vec<[usize; 2]> = (3..10).rev().map(|x| [x, 3]).collect();
-/// let end = extend_tip(&bar, &centreline, 6.0, 10.0, 5.0);
+/// let end = extend_tip(&bar, &|_, _| true, &centreline, 6.0, 10.0, 5.0);
 /// // The bar's end face is at x = 12.5; the tip lands within half a pixel of it, on the axis.
 /// assert!((end.tip[0] - 12.5).abs() < 0.5 && (end.tip[1] - 3.0).abs() < 1e-9, "{:?}", end.tip);
 /// ```
 pub fn extend_tip(
     component: &Mask,
+    in_view: &dyn Fn(isize, isize) -> bool,
     centreline: &[[usize; 2]],
     fit_length: f64,
     max_extension: f64,
@@ -207,9 +214,16 @@ pub fn extend_tip(
     let within_cap = |p: &[f64; 2]| {
         (p[0] - start[0]).powi(2) + (p[1] - start[1]).powi(2) <= (max_extension + 0.5).powi(2)
     };
-    let tip = end_face_centre(component, first, direction, max_extension + 1.0, width)
-        .filter(within_cap)
-        .unwrap_or(marched);
+    let tip = end_face_centre(
+        component,
+        in_view,
+        first,
+        direction,
+        max_extension + 1.0,
+        width,
+    )
+    .filter(within_cap)
+    .unwrap_or(marched);
     TipExtension {
         tip,
         direction,
@@ -331,10 +345,14 @@ pub fn border_cut_centre(
 /// itself. A flat end face and a rounded one both average to their middle, so the end does not
 /// depend on the last few degrees of the tangent, which thinning bends towards a corner of the
 /// tip. Paths stay inside the component, so another part of a curled fiber lying close ahead is
-/// not taken for the tip, and they go at most two pixels outside the fiber's core, so a fibril
-/// tail growing out of the tip is not taken for it either. `None` when no edge pixel lies ahead.
+/// not taken for the tip, and they go no further than the rim beyond the fiber's core (squares
+/// of half side a width over [`CORE_WIDTHS_PER_PX`] inside the mask), so a fibril tail growing
+/// out of the tip is not taken for it either, even one a few pixels wide out of a wide fiber.
+/// Pixels out of view (`in_view` false) count as the fiber's, so the core of a fiber cut by the
+/// image's border reaches the border. `None` when no edge pixel lies ahead.
 pub fn end_face_centre(
     component: &Mask,
+    in_view: &dyn Fn(isize, isize) -> bool,
     start: [usize; 2],
     direction: [f64; 2],
     reach: f64,
@@ -357,22 +375,21 @@ pub fn end_face_centre(
     dist[local(start[0], start[1])] = 0.0;
     heap.push((std::cmp::Reverse(0u64), start));
     // Pixels since the last core pixel on the way: the search spreads freely through the core and
-    // only `MAX_THIN_RUN` pixels into the thin rim, so it reaches the body's edge all round but
-    // not the far end of a fibril tail a pixel or two wide growing out of the tip.
-    let mut thin_run = vec![0u8; w * h];
-    let is_core = |x: usize, y: usize| {
-        (-1isize..=1).all(|dy| {
-            (-1isize..=1).all(|dx| component.get_padded(x as isize + dx, y as isize + dy))
-        })
-    };
-    let has_core = (y0..=y1).any(|y| (x0..=x1).any(|x| component.get(x, y) && is_core(x, y)));
+    // only through the rim beyond it, so it reaches the body's edge all round but not the far end
+    // of a fibril tail growing out of the tip.
+    let half_side = ((width / CORE_WIDTHS_PER_PX).floor() as usize).max(1);
+    let core = core_pixels(component, in_view, [x0, y0], [w, h], half_side);
+    let is_core = |x: usize, y: usize| core[local(x, y)];
+    let max_run = half_side + MAX_THIN_RUN;
+    let mut thin_run = vec![0usize; w * h];
+    let has_core = core.iter().any(|&c| c);
     while let Some((std::cmp::Reverse(key), p)) = heap.pop() {
         let d = key as f64 / 1e6;
         if d > dist[local(p[0], p[1])] + 1e-9 || d > reach {
             continue;
         }
         let run = thin_run[local(p[0], p[1])];
-        if has_core && run >= MAX_THIN_RUN && p != start {
+        if has_core && run >= max_run && p != start {
             continue;
         }
         for dy in -1isize..=1 {
@@ -396,11 +413,7 @@ pub fn end_face_centre(
                 let nd = d + step;
                 if nd < dist[local(nx, ny)] {
                     dist[local(nx, ny)] = nd;
-                    thin_run[local(nx, ny)] = if is_core(nx, ny) {
-                        0
-                    } else {
-                        run.saturating_add(1)
-                    };
+                    thin_run[local(nx, ny)] = if is_core(nx, ny) { 0 } else { run + 1 };
                     heap.push((std::cmp::Reverse((nd * 1e6) as u64), [nx, ny]));
                 }
             }
@@ -443,6 +456,42 @@ pub fn end_face_centre(
         .iter()
         .fold([0.0, 0.0], |m, p| [m[0] + p[0] / n, m[1] + p[1] / n]);
     Some([c[0] + 0.5 * direction[0], c[1] + 0.5 * direction[1]])
+}
+
+/// Whether each pixel of the window at `origin` of `size` is the centre of a square of half
+/// side `half_side` lying wholly in `mask` or out of view (where `in_view` is false: the fiber
+/// may go on there), by a summed-area table of the window grown by the half side. Outside the
+/// mask's frame but in view is background.
+fn core_pixels(
+    mask: &Mask,
+    in_view: &dyn Fn(isize, isize) -> bool,
+    origin: [usize; 2],
+    size: [usize; 2],
+    half_side: usize,
+) -> Vec<bool> {
+    let k = half_side as isize;
+    let (gw, gh) = (size[0] + 2 * half_side, size[1] + 2 * half_side);
+    let mut sums = vec![0u32; (gw + 1) * (gh + 1)];
+    for gy in 0..gh {
+        let mut row = 0u32;
+        for gx in 0..gw {
+            let x = origin[0] as isize + gx as isize - k;
+            let y = origin[1] as isize + gy as isize - k;
+            row += u32::from(mask.get_padded(x, y) || !in_view(x, y));
+            sums[(gy + 1) * (gw + 1) + gx + 1] = sums[gy * (gw + 1) + gx + 1] + row;
+        }
+    }
+    let side = 2 * half_side + 1;
+    let full = (side * side) as u32;
+    let mut core = vec![false; size[0] * size[1]];
+    for y in 0..size[1] {
+        for x in 0..size[0] {
+            let at = |gx: usize, gy: usize| sums[gy * (gw + 1) + gx];
+            let count = at(x + side, y + side) + at(x, y) - at(x + side, y) - at(x, y + side);
+            core[y * size[0] + x] = count == full;
+        }
+    }
+    core
 }
 
 fn to_f64(p: [usize; 2]) -> [f64; 2] {
@@ -525,7 +574,7 @@ mod tests {
                 ]
             })
             .collect();
-        let end = extend_tip(&m, &centreline, 10.5, 14.0, 7.0);
+        let end = extend_tip(&m, &|_, _| true, &centreline, 10.5, 14.0, 7.0);
         let err = ((end.tip[0] - b[0]).powi(2) + (end.tip[1] - b[1]).powi(2)).sqrt();
         // The flat end face is rasterised to whole pixels: within one pixel of the true end.
         assert!(err < 1.0, "tip {:?}, error {err}", end.tip);
@@ -543,13 +592,13 @@ mod tests {
             ".##.......",
         ]);
         let centreline = vec![[7, 1], [6, 1], [5, 1], [4, 1], [3, 1]];
-        let end = extend_tip(&m, &centreline, 4.0, 100.0, 2.0);
+        let end = extend_tip(&m, &|_, _| true, &centreline, 4.0, 100.0, 2.0);
         assert!(bilinear(&m, end.tip[0], end.tip[1]) >= 0.5);
         assert!((end.tip[0] - 8.5).abs() < 1e-6);
-        let capped = extend_tip(&m, &centreline, 4.0, 0.5, 2.0);
+        let capped = extend_tip(&m, &|_, _| true, &centreline, 4.0, 0.5, 2.0);
         assert!((capped.extension - 0.5).abs() < 1e-12);
         // A single pixel has no direction: the tip stays put.
-        let lone = extend_tip(&m, &[[2, 2]], 4.0, 5.0, 2.0);
+        let lone = extend_tip(&m, &|_, _| true, &[[2, 2]], 4.0, 5.0, 2.0);
         assert_eq!(lone.tip, [2.0, 2.0]);
         assert_eq!(lone.direction, [0.0, 0.0]);
     }
@@ -564,7 +613,7 @@ mod tests {
             m.set(x.round() as usize, y.round() as usize, true);
         }
         let centreline: Vec<[usize; 2]> = (10..=27).rev().map(|x| [x, 12]).collect();
-        let end = extend_tip(&m, &centreline, 10.5, 14.0, 7.0);
+        let end = extend_tip(&m, &|_, _| true, &centreline, 10.5, 14.0, 7.0);
         assert!(
             (end.tip[0] - 30.5).abs() < 1.0 && (end.tip[1] - 12.0).abs() < 1.0,
             "tip {:?}",
@@ -585,11 +634,59 @@ mod tests {
             }
         }
         let centreline: Vec<[usize; 2]> = (10..=27).rev().map(|x| [x, 20]).collect();
-        let end = extend_tip(&m, &centreline, 10.5, 14.0, 7.0);
+        let end = extend_tip(&m, &|_, _| true, &centreline, 10.5, 14.0, 7.0);
         assert!(
             (end.tip[1] - 20.0).abs() <= 0.5 * 7.0 + CORRIDOR_SLACK,
             "tip {:?}",
             end.tip
         );
+    }
+
+    #[test]
+    fn a_fibril_a_few_pixels_wide_out_of_a_wide_tip_is_not_the_end() {
+        // A bar 24 px wide ending at x = 40.5, and a fibril 3 px wide growing out of its end
+        // face near the corner, on along the axis for 25 px: the end is the middle of the bar's
+        // end face. A 3x3 core would count the fibril's middle row as core and follow it out.
+        let mut m = band(90, 70, [5.0, 30.0], [40.0, 30.0], 12.0);
+        for k in 0..25 {
+            let (x, y) = (40 + k, 38 + k / 5);
+            for (dx, dy) in (0..3).flat_map(|dx| (0..3).map(move |dy| (dx, dy))) {
+                m.set(x + dx - 1, y + dy - 1, true);
+            }
+        }
+        let centreline: Vec<[usize; 2]> = (10..=30).rev().map(|x| [x, 30]).collect();
+        let end = extend_tip(&m, &|_, _| true, &centreline, 20.0, 30.0, 24.0);
+        assert!(
+            (end.tip[0] - 40.5).abs() < 1.5 && (end.tip[1] - 30.0).abs() < 2.0,
+            "tip {:?}",
+            end.tip
+        );
+    }
+
+    #[test]
+    fn the_core_of_a_wide_fiber_reaches_the_image_border() {
+        // A bar 24 px wide leaves the image through its right edge at 30 degrees (x = 41 is the
+        // image's last column and the crop's). Out of view counts as fiber, so the search walks
+        // the core to the cut face; with the frame taken as background the last columns are rim,
+        // the far part of the cut is out of the rim's reach, and the end stops short.
+        let (a, u) = ([2.0, 10.0], [0.866, 0.5]);
+        let m = band(42, 60, a, [a[0] + 60.0 * u[0], a[1] + 60.0 * u[1]], 12.0);
+        let centreline: Vec<[usize; 2]> = (8..=30)
+            .rev()
+            .map(|s| {
+                let s = s as f64;
+                [
+                    (a[0] + s * u[0]).round() as usize,
+                    (a[1] + s * u[1]).round() as usize,
+                ]
+            })
+            .collect();
+        let in_view = |x: isize, _: isize| x <= 41;
+        let end = extend_tip(&m, &in_view, &centreline, 20.0, 40.0, 24.0);
+        let blind = extend_tip(&m, &|_, _| true, &centreline, 20.0, 40.0, 24.0);
+        // Within the 2 px border margin of the frame's edge (x = 41.5), where the end is then
+        // moved to the middle of the cut face; blind to the frame it is not.
+        assert!(41.5 - end.tip[0] <= 2.0, "{:?}", end.tip);
+        assert!(41.5 - blind.tip[0] > 2.0, "{:?}", blind.tip);
     }
 }
