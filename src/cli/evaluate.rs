@@ -16,7 +16,7 @@ use crate::synth::{generate, Scenario, SynthParams};
 
 #[derive(Debug, Args)]
 pub struct EvaluateArgs {
-    /// Scenario name, or `all`.
+    /// Scenario name, or `all`. With --data, any scenario name the ground truth files use.
     #[arg(long, default_value = "all")]
     pub scenario: String,
     /// Images per scenario generated on the fly (ignored with --data).
@@ -69,16 +69,17 @@ fn calibrated(config: &DetectorConfig, truth: &ImageTruth) -> DetectorConfig {
 }
 
 pub fn run(args: EvaluateArgs) -> Result<(), String> {
-    let scenarios = Scenario::parse_list(&args.scenario).map_err(|e| e.to_string())?;
     let config = args.detector.resolve()?;
     let mut scored: Vec<(String, ImageScore)> = Vec::new();
     let mut failures = 0usize;
     let mut flags = FlagCounts::default();
     let source = if let Some(dir) = &args.data {
+        // Images from elsewhere may name scenarios of their own.
+        let wanted = |name: &str| args.scenario == "all" || args.scenario == name;
         for entry in list_dir(dir).map_err(|e| e.to_string())? {
             match entry.load() {
                 Ok((image, truth)) => {
-                    if scenarios.iter().any(|s| s.name() == truth.scenario) {
+                    if wanted(&truth.scenario) {
                         let detection = detect(&image, &calibrated(&config, &truth));
                         let score = score_image(&truth, &detected_ends(&detection));
                         flags.add(&FlagCounts::of_image(&truth, &detection.fibers, &score));
@@ -93,6 +94,7 @@ pub fn run(args: EvaluateArgs) -> Result<(), String> {
         }
         format!("directory {}", dir.display())
     } else {
+        let scenarios = Scenario::parse_list(&args.scenario).map_err(|e| e.to_string())?;
         let params = SynthParams {
             width: args.width,
             height: args.height,
