@@ -344,6 +344,10 @@ const FIBRIL_MEDIAN_WIDTHS: f64 = 0.3;
 /// (by more than [`FIBRIL_TURN_DEG`]) is a fibril tail: a tapered tip continues the axis, while
 /// a fibril pulled out of a tip leaves it at an angle, and blur makes it look wider than it is.
 const BENT_FIBRIL_MEDIAN_WIDTHS: f64 = 0.5;
+/// Median width, in pixels, above which an end run is no fibril tail whatever the fiber's width:
+/// fibrils are a few micrometres thick and show as strands 1-3 px wide in the mask (blur widens
+/// them a little), while the narrow part of a wide fiber's long tapered tip is wider than that.
+const MAX_FIBRIL_PX: f64 = 5.0;
 /// Turn, in degrees, between a thin end run and the fiber's body before it, past which the run
 /// has left the fiber's axis.
 const FIBRIL_TURN_DEG: f64 = 30.0;
@@ -359,6 +363,18 @@ struct FibrilWidths {
     bent_fibril: f64,
     /// Length of body, from the run inward, that gives the fiber's axis.
     axis_px: f64,
+}
+
+impl FibrilWidths {
+    /// The rule for a fiber `width` pixels wide.
+    fn of_fiber(width: f64, params: &GraphParams) -> FibrilWidths {
+        FibrilWidths {
+            body: params.fibril_width_ratio * width,
+            fibril: (FIBRIL_MEDIAN_WIDTHS * width).min(MAX_FIBRIL_PX),
+            bent_fibril: (BENT_FIBRIL_MEDIAN_WIDTHS * width).min(MAX_FIBRIL_PX),
+            axis_px: width,
+        }
+    }
 }
 
 /// Indices of the first and last centreline pixel once a fibril tail the centreline runs out
@@ -459,12 +475,7 @@ fn describe(
     // The last half width or so of a thinned end bends towards a corner of the tip: leave it out
     // of the tangent and extend from where the centreline is still on the fiber's axis.
     let trim = params.tip_trim_widths * width;
-    let fibril_rule = FibrilWidths {
-        body: params.fibril_width_ratio * width,
-        fibril: FIBRIL_MEDIAN_WIDTHS * width,
-        bent_fibril: BENT_FIBRIL_MEDIAN_WIDTHS * width,
-        axis_px: width,
-    };
+    let fibril_rule = FibrilWidths::of_fiber(width, params);
     let (body_lo, body_hi) = fibril_free_range(
         &trace.pixels,
         &all_widths,

@@ -550,6 +550,39 @@ fn a_fibril_run_at_a_free_end_is_cut_and_a_tapered_tip_is_kept() {
 }
 
 #[test]
+fn the_long_taper_of_a_wide_fiber_is_no_fibril() {
+    // A fiber 34 px wide whose tip tapers from 20 to 6 px over 40 px: its thin part's median
+    // (13 px) is under half the width, and the part turns 35 degrees off the body's axis (a
+    // hooked tip), but it is far wider than any fibril, so the tip is kept.
+    let rule = super::FibrilWidths::of_fiber(34.0, &GraphParams::default());
+    assert_eq!(rule.fibril, 5.0);
+    let mut widths: Vec<f64> = (0..40).map(|k| 6.0 + 14.0 * k as f64 / 40.0).collect();
+    widths.extend([34.0; 60]);
+    let last = widths.len() - 1;
+    let mut hooked = straight_centreline(widths.len());
+    let turn = 35f64.to_radians();
+    for (k, p) in hooked.iter_mut().take(40).enumerate() {
+        let back = (40 - k) as f64;
+        *p = [
+            (50.0 - back * turn.cos()).round() as usize,
+            (20.0 + back * turn.sin()).round() as usize,
+        ];
+    }
+    let range = super::fibril_free_range(&hooked, &widths, rule, false, [false, false]);
+    assert_eq!(range, (0, last));
+    // The same run 3 px wide is a fibril out of the tip and goes.
+    let thin: Vec<f64> = widths
+        .iter()
+        .map(|&w| if w < 34.0 { 3.0 } else { w })
+        .collect();
+    let range = super::fibril_free_range(&hooked, &thin, rule, false, [false, false]);
+    assert_eq!(range, (40, last));
+    // A thin fiber keeps its width-relative rule.
+    let nine = super::FibrilWidths::of_fiber(9.0, &GraphParams::default());
+    assert!((nine.fibril - 2.7).abs() < 1e-12 && (nine.bent_fibril - 4.5).abs() < 1e-12);
+}
+
+#[test]
 fn a_wider_thin_run_is_a_fibril_only_where_it_turns_off_the_axis() {
     // Eight pixels 4 px wide (0.44 fiber widths) at the start, then the body.
     let mut widths = vec![4.0; 8];
