@@ -142,7 +142,8 @@ pub struct GraphParams {
     /// takes the corners for fibers; droplets go far over.
     pub uneven_lighting_threshold: f64,
     /// Otsu's level closer to the background level than this many noise deviations means the
-    /// fibers are faint, and they are found by hysteresis on the smoothed image. Default `6`.
+    /// fibers are faint, and they are found by hysteresis on the smoothed image (as they are
+    /// when nothing Otsu finds is as long as the shortest fiber). Default `6`.
     pub faint_separation_sigmas: f64,
     /// Faint mode: pixels this many deviations of the smoothed noise from the background seed
     /// fibers. Default `5`.

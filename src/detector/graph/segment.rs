@@ -13,7 +13,9 @@
 //!   interpolation, the flat-field formula of [`flat_field`](crate::detector::background::flat_field).
 //! * Contrast: the background's level and noise are the median and the scaled median absolute
 //!   deviation of the image. When Otsu's level lies closer to the background than
-//!   `faint_separation_sigmas` noise deviations, the image is smoothed (two 5x5 box passes)
+//!   `faint_separation_sigmas` noise deviations, or none of the objects Otsu finds spans the
+//!   shortest fiber (dark trash among faint fibers pulls Otsu's level far from the
+//!   background, and only the trash lies beyond it), the image is smoothed (two 5x5 box passes)
 //!   and pixels `faint_seed_sigmas` deviations of the smoothed noise darker than the background
 //!   seed the fibers, which grow into connected pixels `faint_grow_sigmas` deviations darker.
 //!   Each object found so is then cut back to its fiber's width on an image smoothed only by a
@@ -167,19 +169,41 @@ pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegment
         otsu.fibers = grow(&seen.fibers, &otsu.fibers);
     }
     let otsu_gap = (f64::from(noise.median) - otsu.level).abs();
-    let faint = otsu_gap < params.faint_separation_sigmas * f64::from(noise.sigma);
-    let (mask, polarity, smoothed) = if faint {
-        let found = faint_fibers(&input.to_unit_f32(), input.width(), input.height(), config);
-        (found.mask, found.polarity, Some(found.lightly_smoothed))
-    } else {
-        (otsu.fibers, otsu.polarity, None)
+    let close_to_background = otsu_gap < params.faint_separation_sigmas * f64::from(noise.sigma);
+    // Otsu's level splits the background from whatever is darkest: dark trash in an image of
+    // faint fibers pulls it far from the background, and only the trash is found. When nothing
+    // Otsu finds spans the shortest fiber, the fibers, if any, are faint.
+    let shortest_fiber_px = params.shortest_fiber_px(config.meters_per_pixel);
+    let otsu_objects = (!close_to_background).then(|| {
+        let filled = fill_holes_in(otsu.fibers);
+        let labelled = Components::label(&filled);
+        (filled, labelled)
+    });
+    let otsu_objects = otsu_objects.filter(|(_, labelled)| {
+        labelled
+            .info
+            .iter()
+            .any(|c| c.major_axis_length >= shortest_fiber_px)
+    });
+    let faint = otsu_objects.is_none();
+    let (filled, labelled, polarity, smoothed) = match otsu_objects {
+        Some((filled, labelled)) => (filled, labelled, otsu.polarity, None),
+        None => {
+            let found = faint_fibers(&input.to_unit_f32(), input.width(), input.height(), config);
+            let filled = fill_holes_in(found.mask);
+            let labelled = Components::label(&filled);
+            (
+                filled,
+                labelled,
+                found.polarity,
+                Some(found.lightly_smoothed),
+            )
+        }
     };
     let (background, noise_sigma) = match &smoothed {
         Some(smoothed) => (smoothed.noise.median, smoothed.noise.sigma),
         None => (noise.median, noise.sigma),
     };
-    let filled = fill_holes_in(mask);
-    let labelled = Components::label(&filled);
     let found = labelled.info.len();
     let components = labelled.into_filtered(config.min_object_pixels, 0.0);
     // Every foreground pixel is labelled, so with nothing dropped the mask is `filled` itself.
@@ -795,6 +819,30 @@ mod tests {
         let smoothed = s.smoothed_image.expect("a smoothed image for faint fibers");
         assert_eq!((smoothed.width(), smoothed.height()), (240, 120));
         assert!(s.noise_sigma < 2.0 / 255.0, "{}", s.noise_sigma * 255.0);
+    }
+
+    #[test]
+    fn dark_trash_does_not_hide_faint_fibers() {
+        // A bar 8 px wide and 240 px long, 14 levels darker than the background (about 5 noise
+        // deviations), and four dark specks of trash 6 px across. Otsu's level lies between the
+        // trash and everything else, far from the background, and finds only the specks.
+        let image = noisy_scene(7, |x, y| {
+            let bar = (40.0..280.0).contains(&x) && (96.0..104.0).contains(&y);
+            let speck = [(60.0, 40.0), (150.0, 160.0), (250.0, 30.0), (300.0, 170.0)]
+                .iter()
+                .any(|&(cx, cy)| (x - cx).abs() < 3.0 && (y - cy).abs() < 3.0);
+            if speck {
+                40.0
+            } else if bar {
+                186.0
+            } else {
+                200.0
+            }
+        });
+        let s = segment_graph(&image, &DetectorConfig::default());
+        assert!(s.faint);
+        let longest = s.segmentation.info().iter().map(|c| c.bbox.width).max();
+        assert!(longest >= Some(230), "{longest:?}");
     }
 
     #[test]
