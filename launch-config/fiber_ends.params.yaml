@@ -67,6 +67,9 @@
         # Objects shorter than this (contour length, micrometers at the node's scale)
         # are fines or debris and are not reported (ISO 16065-2: 0.2 mm); 0 = keep all.
         min_fiber_length_um: 200.0
+        # Objects narrower than this (mean width, micrometers at the node's scale) are
+        # lines (meniscus edges, scratches, loose fibrils), not fibers; 0 = keep all.
+        min_fiber_width_um: 6.0
         # Hysteresis for faint fibers: pixels this fraction of the way from the
         # background level to Otsu's join the Otsu pixels they touch; 0 = off.
         hysteresis_weak_fraction: 0.0

@@ -108,6 +108,12 @@ pub struct GraphParams {
     /// particles under 0.2 mm as fibers); `0` keeps them. Without a scale
     /// `min_fiber_length_px` applies.
     pub min_fiber_length_um: f64,
+    /// When the scale is known, objects whose mean width is under this are lines, not fibers
+    /// (a meniscus edge on a wet sample, a scratch, a loose fibril), and are not reported, µm.
+    /// Default `6`: the thinnest fibers are 16 µm thick, and a faint one's mask is narrower than
+    /// the fiber, but not by that much. `0` keeps them. Without a scale no width rule applies
+    /// (at the lowest zoom a fiber is barely a pixel wide).
+    pub min_fiber_width_um: f64,
     /// Segmentation by hysteresis for faint fibers: pixels this fraction of the way from the
     /// background level to Otsu's level join the Otsu pixels they touch; `0` turns it off
     /// (plain Otsu, as the paper). Default `0`: on the synthetic sets `0.5` lowered recall
@@ -178,6 +184,7 @@ impl Default for GraphParams {
             clearance_radius_um: 0.0,
             min_graspable_length_um: 0.0,
             min_fiber_length_um: 200.0,
+            min_fiber_width_um: 6.0,
             hysteresis_weak_fraction: 0.0,
             border_margin_px: 2.0,
             min_fiber_length_px: 40.0,
@@ -238,6 +245,19 @@ impl GraphParams {
         })
     }
 
+    /// The narrowest mean width of a reported fiber in pixels: `min_fiber_width_um` at
+    /// `meters_per_pixel` when the scale is known, else 0 (no width rule).
+    ///
+    /// ```
+    /// use fiber_ends::detector::GraphParams;
+    /// let p = GraphParams::default();
+    /// assert_eq!(p.narrowest_fiber_px(Some(2e-6)), 3.0); // 6 µm at 2 µm/px
+    /// assert_eq!(p.narrowest_fiber_px(None), 0.0);
+    /// ```
+    pub fn narrowest_fiber_px(&self, meters_per_pixel: Option<f64>) -> f64 {
+        meters_per_pixel.map_or(0.0, |scale| self.min_fiber_width_um * 1e-6 / scale)
+    }
+
     /// Checks ranges: every length and factor must be finite and non-negative, the steps and
     /// windows positive, the angles within (0, 180].
     pub fn validate(&self) -> Result<(), ConfigError> {
@@ -280,6 +300,7 @@ impl GraphParams {
                 self.min_graspable_length_um,
             ),
             ("graph.min_fiber_length_um", self.min_fiber_length_um),
+            ("graph.min_fiber_width_um", self.min_fiber_width_um),
             (
                 "graph.hysteresis_weak_fraction",
                 self.hysteresis_weak_fraction,

@@ -106,6 +106,7 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
     let components = &segmentation.components;
     let params = config.graph.in_pixels(config.meters_per_pixel);
     let min_length_px = config.graph.shortest_fiber_px(config.meters_per_pixel);
+    let min_width_px = config.graph.narrowest_fiber_px(config.meters_per_pixel);
     let mut fibers = Vec::new();
     for (k, info) in components.info.iter().enumerate() {
         if longest_possible_centreline(info) < min_length_px {
@@ -125,7 +126,7 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
             &params,
         );
         for graph_fiber in found {
-            if !is_fiber_sized(&graph_fiber, min_length_px, &params) {
+            if !is_fiber_sized(&graph_fiber, min_length_px, min_width_px, &params) {
                 continue;
             }
             let mut fiber = Fiber {
@@ -217,11 +218,13 @@ fn longest_possible_centreline(info: &crate::detector::components::ComponentInfo
 }
 
 /// Whether a found object is long and slender enough to be a fiber rather than a fine, a piece
-/// of trash or a dust blob. An entangled component is kept whatever its shape when it is long
-/// enough (a tangle is not slender): it must be reported so that nobody grasps it blindly.
+/// of trash or a dust blob, and wide enough not to be a line (a meniscus edge, a scratch). An
+/// entangled component is kept whatever its shape when it is long enough (a tangle is not
+/// slender): it must be reported so that nobody grasps it blindly.
 fn is_fiber_sized(
     fiber: &super::GraphFiber,
     min_length_px: f64,
+    min_width_px: f64,
     params: &crate::detector::GraphParams,
 ) -> bool {
     let m = &fiber.measurements;
@@ -229,7 +232,9 @@ fn is_fiber_sized(
     if fiber.flags.contains(&FiberFlag::Entangled) {
         return long_enough;
     }
-    long_enough && m.contour_length_px >= params.min_aspect_ratio * m.mean_width_px
+    long_enough
+        && m.contour_length_px >= params.min_aspect_ratio * m.mean_width_px
+        && m.mean_width_px >= min_width_px
 }
 
 #[cfg(test)]
@@ -277,6 +282,25 @@ mod tests {
         assert_ne!(after, bridged, "filling closed the hole");
         let rethinned = rethin_changed(skeleton, &mask, &after, &components);
         assert_eq!(rethinned, thin(&after));
+    }
+
+    #[test]
+    fn lines_under_the_minimum_width_are_dropped_only_with_a_scale() {
+        // The fiber is 5 px wide: 5 µm at 1 µm/px is a line (a meniscus edge), 10 µm at 2 µm/px
+        // a fiber.
+        let image = straight_fiber();
+        let at = |meters_per_pixel| DetectorConfig {
+            method: Method::Graph,
+            meters_per_pixel,
+            graph: crate::detector::GraphParams {
+                min_fiber_length_um: 0.0,
+                ..Default::default()
+            },
+            ..DetectorConfig::default()
+        };
+        assert_eq!(detect_graph(&image, &at(None)).fibers.len(), 1);
+        assert_eq!(detect_graph(&image, &at(Some(2e-6))).fibers.len(), 1);
+        assert_eq!(detect_graph(&image, &at(Some(1e-6))).fibers.len(), 0);
     }
 
     #[test]
