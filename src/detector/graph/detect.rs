@@ -285,6 +285,35 @@ mod tests {
     }
 
     #[test]
+    fn a_hollow_fiber_open_at_one_tip_is_one_fiber_with_both_ends() {
+        // A tube 12 px wide from x = 20 to x = 180: walls 3 px thick (40), a lumen 6 px wide
+        // much lighter (170) but darker than the background (220), closed by a cap at the left
+        // tip only. Two walls joined at one tip would give a hairpin whose ends are both at
+        // the right; filled, the tube's ends are its two tips.
+        let (w, h) = (200, 40);
+        let mut pixels = vec![220u8; w * h];
+        for x in 20..180 {
+            for y in 14..26 {
+                let wall = !(17..23).contains(&y) || x < 23;
+                pixels[y * w + x] = if wall { 40 } else { 170 };
+            }
+        }
+        let image = GrayImage::from_u8(w, h, pixels).unwrap();
+        let config = DetectorConfig {
+            method: Method::Graph,
+            ..DetectorConfig::default()
+        };
+        let d = detect_graph(&image, &config);
+        assert_eq!(d.fibers.len(), 1);
+        let mut xs: Vec<f64> = d.fibers[0].endpoints_px.iter().map(|e| e[0]).collect();
+        xs.sort_by(f64::total_cmp);
+        assert!(
+            (xs[0] - 19.5).abs() < 2.0 && (xs[1] - 179.5).abs() < 2.0,
+            "{xs:?}"
+        );
+    }
+
+    #[test]
     fn lines_under_the_minimum_width_are_dropped_only_with_a_scale() {
         // The fiber is 5 px wide: 5 µm at 1 µm/px is a line (a meniscus edge), 10 µm at 2 µm/px
         // a fiber.

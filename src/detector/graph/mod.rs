@@ -11,6 +11,7 @@ pub mod faint_tip;
 pub mod geodesic;
 pub mod glare;
 pub mod hysteresis;
+pub mod lumen;
 pub mod measure;
 pub mod prune;
 pub mod segment;

@@ -11,6 +11,9 @@
 //!   fibers and reflections narrower than a few blocks do not pull it), and when its relative
 //!   range exceeds `uneven_lighting_threshold` the image is divided by its bilinear
 //!   interpolation, the flat-field formula of [`flat_field`](crate::detector::background::flat_field).
+//! * Hollow fibers: before the paper's hole filling, the lumen between a hollow fiber's two dark
+//!   walls, lighter than Otsu's level but darker than the background, is filled
+//!   ([`lumen`](super::lumen)), so the fiber is one object and not two walls joined at a tip.
 //! * Contrast: the background's level and noise are the median and the scaled median absolute
 //!   deviation of the image. When Otsu's level lies closer to the background than
 //!   `faint_separation_sigmas` noise deviations, or none of the objects Otsu finds spans the
@@ -34,6 +37,7 @@ use crate::detector::fill_holes::fill_holes_in;
 use crate::detector::graph::box_blur::{box_blur, box_blur_in_place};
 use crate::detector::graph::glare::remove_glare;
 use crate::detector::graph::hysteresis::grow;
+use crate::detector::graph::lumen::fill_lumens;
 use crate::detector::graph::tight_mask::tighten;
 use crate::detector::segment::{background_corrected, Segmentation};
 use crate::detector::threshold::{
@@ -68,6 +72,18 @@ fn fibers_side(darker: u64, lighter: u64) -> Option<Polarity> {
         Some(Polarity::Dark)
     }
 }
+
+/// The widest lumen of a hollow fiber, µm: the widest fibers are 70 µm across, their walls a few
+/// micrometres thick.
+const MAX_LUMEN_UM: f64 = 40.0;
+/// The widest lumen without a known scale, px.
+const MAX_LUMEN_PX: f64 = 16.0;
+/// The shortest stretch of lumen filled, µm: a lumen runs along the fiber, while the blurred
+/// wedge between a fibril and the fiber it leaves is dark for a few pixels only (at 40 µm,
+/// fibril roots of the project's own set were filled and their tails kept).
+const MIN_LUMEN_LENGTH_UM: f64 = 60.0;
+/// The shortest stretch of lumen filled without a known scale, px.
+const MIN_LUMEN_LENGTH_PX: f64 = 20.0;
 
 /// Surely light pixels (see [`TAIL_SIGMAS`]) an image of dark fibers needs before glare is
 /// looked for: a few hot pixels are not worth a closing of the whole frame.
@@ -175,7 +191,18 @@ pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegment
     // Otsu finds spans the shortest fiber, the fibers, if any, are faint.
     let shortest_fiber_px = params.shortest_fiber_px(config.meters_per_pixel);
     let otsu_objects = (!close_to_background).then(|| {
-        let filled = fill_holes_in(otsu.fibers);
+        let mut fibers = otsu.fibers;
+        let in_px = |um: f64, px: f64| config.meters_per_pixel.map_or(px, |m| um * 1e-6 / m);
+        fill_lumens(
+            &mut fibers,
+            input,
+            noise.median,
+            noise.sigma,
+            otsu.polarity,
+            in_px(MAX_LUMEN_UM, MAX_LUMEN_PX).round() as usize,
+            in_px(MIN_LUMEN_LENGTH_UM, MIN_LUMEN_LENGTH_PX),
+        );
+        let filled = fill_holes_in(fibers);
         let labelled = Components::label(&filled);
         (filled, labelled)
     });
