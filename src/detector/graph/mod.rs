@@ -520,14 +520,6 @@ fn describe(
         };
         let at_mask_edge = tip::extend_tip(comp, &in_view, &inward, fit, reach, width);
         let at_edge = shift(at_mask_edge.tip);
-        if std::env::var("TIPDBG").is_ok() {
-            eprintln!(
-                "TIPDBG start {:?} tip {:?} dir {:?} width {width}",
-                shift(as_f64(end)),
-                at_edge,
-                at_mask_edge.direction
-            );
-        }
         let found = match grey {
             Some(grey) if at_mask_edge.direction != [0.0, 0.0] => {
                 let faint_reach = params.max_tip_extension_widths * width;
