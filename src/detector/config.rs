@@ -15,6 +15,24 @@ pub enum Polarity {
     Light,
 }
 
+impl Polarity {
+    /// How far `value` lies from `background` towards the fibers' side: below it for dark
+    /// fibers (and for `Auto`, which the detector resolves before it measures contrast), above
+    /// it for light ones.
+    ///
+    /// ```
+    /// use fiber_ends::detector::Polarity;
+    /// assert_eq!(Polarity::Dark.towards_fibers(150.0, 200.0), 50.0);
+    /// assert_eq!(Polarity::Light.towards_fibers(150.0, 200.0), -50.0);
+    /// ```
+    pub fn towards_fibers<T: std::ops::Sub<Output = T>>(self, value: T, background: T) -> T {
+        match self {
+            Polarity::Light => value - background,
+            _ => background - value,
+        }
+    }
+}
+
 /// How the two ends of a fiber are chosen among its skeleton endpoints.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]

@@ -71,11 +71,7 @@ impl GreyLevels<'_> {
     /// The fiber-side contrast at `(x, y)`, in noise deviations, or `None` outside the image.
     pub fn contrast(&self, x: f64, y: f64) -> Option<f64> {
         let v = self.intensity(x, y)?;
-        let towards_fiber = match self.polarity {
-            Polarity::Light => v - self.background,
-            _ => self.background - v,
-        };
-        Some(towards_fiber / self.sigma.max(1e-6))
+        Some(self.polarity.towards_fibers(v, self.background) / self.sigma.max(1e-6))
     }
 
     /// The median fiber-side contrast at `points` (image pixels), in noise deviations; 0 when

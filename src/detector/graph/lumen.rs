@@ -58,11 +58,7 @@ pub fn fill_lumens(
             GrayImage::U8 { pixels, .. } => f32::from(pixels[i]) / 255.0,
             GrayImage::U16 { pixels, .. } => f32::from(pixels[i]) / 65535.0,
         };
-        let towards_fibers = match polarity {
-            Polarity::Light => value - background,
-            _ => background - value,
-        };
-        towards_fibers >= limit
+        polarity.towards_fibers(value, background) >= limit
     };
     let dark_enough = |count: usize, len: usize| count as f32 >= LUMEN_SHARE * len as f32;
     let mut fill = vec![false; w * h];

@@ -271,10 +271,7 @@ struct NoiseLevel {
 impl NoiseLevel {
     /// How far `value` lies from the background towards the fibers' side, unit intensity.
     fn towards_fibers(&self, value: f32, polarity: Polarity) -> f32 {
-        match polarity {
-            Polarity::Light => value - self.median,
-            _ => self.median - value,
-        }
+        polarity.towards_fibers(value, self.median)
     }
 
     /// The noise deviation, kept away from zero: noise-free flat images have no faint fibers to
