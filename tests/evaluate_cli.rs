@@ -4,11 +4,18 @@
 use std::path::Path;
 use std::process::Command;
 
-fn fiber_ends(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_fiber-ends"))
+/// Runs `fiber-ends` with `args`, which must succeed, and returns its standard output.
+fn fiber_ends(args: &[&str]) -> Vec<u8> {
+    let out = Command::new(env!("CARGO_BIN_EXE_fiber-ends"))
         .args(args)
         .output()
-        .unwrap()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "fiber-ends {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out.stdout
 }
 
 fn scenario_names(report: &[u8]) -> Vec<String> {
@@ -25,7 +32,7 @@ fn scenario_names(report: &[u8]) -> Vec<String> {
 fn scenarios_named_by_another_generator_are_scored() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().to_str().unwrap();
-    let made = fiber_ends(&[
+    fiber_ends(&[
         "synth",
         "--out",
         out,
@@ -38,11 +45,6 @@ fn scenarios_named_by_another_generator_are_scored() {
         "--height",
         "240",
     ]);
-    assert!(
-        made.status.success(),
-        "{}",
-        String::from_utf8_lossy(&made.stderr)
-    );
     // A second image whose ground truth names a scenario this project's generator does not have.
     let truth = dir.path().join("dry_straight_0000.json");
     let renamed = std::fs::read_to_string(&truth)
@@ -57,15 +59,7 @@ fn scenarios_named_by_another_generator_are_scored() {
     .unwrap();
 
     let all = fiber_ends(&["evaluate", "--data", out, "--json"]);
-    assert!(
-        all.status.success(),
-        "{}",
-        String::from_utf8_lossy(&all.stderr)
-    );
-    assert_eq!(
-        scenario_names(&all.stdout),
-        ["dry_straight", "elsewhere_dry"]
-    );
+    assert_eq!(scenario_names(&all), ["dry_straight", "elsewhere_dry"]);
 
     let one = fiber_ends(&[
         "evaluate",
@@ -75,10 +69,5 @@ fn scenarios_named_by_another_generator_are_scored() {
         "--scenario",
         "elsewhere_dry",
     ]);
-    assert!(
-        one.status.success(),
-        "{}",
-        String::from_utf8_lossy(&one.stderr)
-    );
-    assert_eq!(scenario_names(&one.stdout), ["elsewhere_dry"]);
+    assert_eq!(scenario_names(&one), ["elsewhere_dry"]);
 }

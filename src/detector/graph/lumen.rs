@@ -164,6 +164,27 @@ fn channels(fill: &mut [bool], marked: &[usize], w: usize, h: usize) -> Vec<Chan
 mod tests {
     use super::*;
 
+    /// [`fill_lumens`] with the test images' noise deviation, 2 grey levels.
+    fn fill(
+        mask: &mut Mask,
+        image: &GrayImage,
+        background: u8,
+        polarity: Polarity,
+        max_gap: usize,
+        min_length: f64,
+    ) -> usize {
+        let background = f32::from(background) / 255.0;
+        fill_lumens(
+            mask,
+            image,
+            background,
+            2.0 / 255.0,
+            polarity,
+            max_gap,
+            min_length,
+        )
+    }
+
     #[test]
     fn a_gap_as_light_as_the_background_is_left_open() {
         // Two separate bars with background between them, and a gap too long.
@@ -173,15 +194,7 @@ mod tests {
         let image = GrayImage::from_u8(row.len(), 1, row.to_vec()).unwrap();
         let mut mask = Mask::from_ascii(&[".##...##.....#"]);
         let before = mask.clone();
-        let n = fill_lumens(
-            &mut mask,
-            &image,
-            200.0 / 255.0,
-            2.0 / 255.0,
-            Polarity::Dark,
-            4,
-            0.0,
-        );
+        let n = fill(&mut mask, &image, 200, Polarity::Dark, 4, 0.0);
         assert_eq!(n, 0);
         assert_eq!(mask, before);
     }
@@ -200,15 +213,7 @@ mod tests {
         let image = GrayImage::from_u8(w, h, pixels).unwrap();
         let mut mask =
             Mask::from_ascii(&["......", "######", "......", "......", "######", "......"]);
-        let n = fill_lumens(
-            &mut mask,
-            &image,
-            200.0 / 255.0,
-            2.0 / 255.0,
-            Polarity::Dark,
-            8,
-            0.0,
-        );
+        let n = fill(&mut mask, &image, 200, Polarity::Dark, 8, 0.0);
         assert_eq!(n, 12);
         assert!((1..5).all(|y| (0..w).all(|x| mask.get(x, y))));
         assert!((0..w).all(|x| !mask.get(x, 0) && !mask.get(x, 5)));
@@ -238,21 +243,12 @@ mod tests {
             pixels[9 * w + x] = 150;
         }
         let image = GrayImage::from_u8(w, h, pixels).unwrap();
-        let (bg, sigma) = (200.0 / 255.0, 2.0 / 255.0);
         let mut short_allowed = mask.clone();
         assert_eq!(
-            fill_lumens(
-                &mut short_allowed,
-                &image,
-                bg,
-                sigma,
-                Polarity::Dark,
-                8,
-                0.0
-            ),
+            fill(&mut short_allowed, &image, 200, Polarity::Dark, 8, 0.0),
             124
         );
-        let n = fill_lumens(&mut mask, &image, bg, sigma, Polarity::Dark, 8, 20.0);
+        let n = fill(&mut mask, &image, 200, Polarity::Dark, 8, 20.0);
         assert_eq!(n, 120);
         assert!(mask.get(20, 4) && !mask.get(51, 9));
     }
@@ -262,15 +258,7 @@ mod tests {
         let row = [50, 200, 120, 120, 200, 50u8];
         let image = GrayImage::from_u8(6, 1, row.to_vec()).unwrap();
         let mut mask = Mask::from_ascii(&[".#..#."]);
-        let n = fill_lumens(
-            &mut mask,
-            &image,
-            50.0 / 255.0,
-            2.0 / 255.0,
-            Polarity::Light,
-            8,
-            0.0,
-        );
+        let n = fill(&mut mask, &image, 50, Polarity::Light, 8, 0.0);
         assert_eq!(n, 2);
     }
 }

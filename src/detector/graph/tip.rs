@@ -520,6 +520,12 @@ mod tests {
         m
     }
 
+    /// A horizontal centreline on row `y` over the columns `xs`, from its right end (the end
+    /// to extend) leftwards.
+    fn leftward(xs: std::ops::RangeInclusive<usize>, y: usize) -> Vec<[usize; 2]> {
+        xs.rev().map(|x| [x, y]).collect()
+    }
+
     #[test]
     fn bilinear_half_level_is_on_pixel_edges() {
         let m = Mask::from_ascii(&["##..", "##.."]);
@@ -612,7 +618,7 @@ mod tests {
             let (x, y) = (30.0 + t * 0.866, 9.0 - t * 0.5);
             m.set(x.round() as usize, y.round() as usize, true);
         }
-        let centreline: Vec<[usize; 2]> = (10..=27).rev().map(|x| [x, 12]).collect();
+        let centreline = leftward(10..=27, 12);
         let end = extend_tip(&m, &|_, _| true, &centreline, 10.5, 14.0, 7.0);
         assert!(
             (end.tip[0] - 30.5).abs() < 1.0 && (end.tip[1] - 12.0).abs() < 1.0,
@@ -633,7 +639,7 @@ mod tests {
                 }
             }
         }
-        let centreline: Vec<[usize; 2]> = (10..=27).rev().map(|x| [x, 20]).collect();
+        let centreline = leftward(10..=27, 20);
         let end = extend_tip(&m, &|_, _| true, &centreline, 10.5, 14.0, 7.0);
         assert!(
             (end.tip[1] - 20.0).abs() <= 0.5 * 7.0 + CORRIDOR_SLACK,
@@ -654,7 +660,7 @@ mod tests {
                 m.set(x + dx - 1, y + dy - 1, true);
             }
         }
-        let centreline: Vec<[usize; 2]> = (10..=30).rev().map(|x| [x, 30]).collect();
+        let centreline = leftward(10..=30, 30);
         let end = extend_tip(&m, &|_, _| true, &centreline, 20.0, 30.0, 24.0);
         assert!(
             (end.tip[0] - 40.5).abs() < 1.5 && (end.tip[1] - 30.0).abs() < 2.0,
