@@ -714,6 +714,17 @@ def make_fibrils(fib, rng, level):
 # debris, wet features, glints, illumination, sensor
 # --------------------------------------------------------------------------
 
+def square_window(cx, cy, m, H, W):
+    """The pixels within m of (cx, cy), clipped to the frame: (the frame's slices, x and y
+    coordinates as float grids), or None where nothing of it lies in the frame."""
+    x0, x1 = max(int(cx) - m, 0), min(int(cx) + m, W - 1)
+    y0, y1 = max(int(cy) - m, 0), min(int(cy) + m, H - 1)
+    if x1 <= x0 or y1 <= y0:
+        return None
+    yy, xx = np.mgrid[y0:y1 + 1, x0:x1 + 1].astype(np.float64)
+    return (slice(y0, y1 + 1), slice(x0, x1 + 1)), xx, yy
+
+
 def render_trash(rng, Tm, cx, cy, size, H, W):
     """Irregular compact particle (shive fragment, mineral, dirt)."""
     r0 = 0.5 * size
@@ -723,14 +734,12 @@ def render_trash(rng, Tm, cx, cy, size, H, W):
     stretch = rng.uniform(1.0, 2.2)
     rot = rng.uniform(0, np.pi)
     tau = rng.uniform(0.12, 0.6)
-    m = int(r0 * 2.5 + 3)
-    x0, x1 = max(int(cx) - m, 0), min(int(cx) + m, W - 1)
-    y0, y1 = max(int(cy) - m, 0), min(int(cy) + m, H - 1)
-    if x1 <= x0 or y1 <= y0:
+    window = square_window(cx, cy, int(r0 * 2.5 + 3), H, W)
+    if window is None:
         return
+    at, xx, yy = window
     ss = 3
     o = (np.arange(ss) + 0.5) / ss - 0.5
-    yy, xx = np.mgrid[y0:y1 + 1, x0:x1 + 1]
     grain = 1.0 + 0.25 * ndimage.gaussian_filter(rng.normal(size=xx.shape), 0.8) * 3
     acc = np.zeros(xx.shape)
     c, s = math.cos(rot), math.sin(rot)
@@ -744,7 +753,7 @@ def render_trash(rng, Tm, cx, cy, size, H, W):
             rho = np.hypot(u, v)
             depth = np.clip(1.0 - (rho / np.maximum(rb, 1e-6)) ** 2, 0, 1) ** 0.3
             acc += np.where(rho < rb, tau ** (depth * grain), 1.0)
-    Tm[y0:y1 + 1, x0:x1 + 1] *= acc / (ss * ss)
+    Tm[at] *= acc / (ss * ss)
 
 
 def render_fine(rng, Tm, cx, cy, length, width, H, W):
@@ -771,16 +780,14 @@ def dust_map(rng, H, W, specks):
     for (cx, cy, diam, depth, ring) in specks:
         R = 0.5 * diam
         soft = max(1.5, 0.15 * diam)
-        m = int(R + 4 * soft + 2)
-        x0, x1 = max(int(cx) - m, 0), min(int(cx) + m, W - 1)
-        y0, y1 = max(int(cy) - m, 0), min(int(cy) + m, H - 1)
-        if x1 <= x0 or y1 <= y0:
+        window = square_window(cx, cy, int(R + 4 * soft + 2), H, W)
+        if window is None:
             continue
-        yy, xx = np.mgrid[y0:y1 + 1, x0:x1 + 1]
+        at, xx, yy = window
         rho = np.hypot(xx - cx, yy - cy)
         disk = 0.5 * (1.0 - np.tanh((rho - R) / soft))
         prof = disk * (1.0 - ring + ring * np.exp(-((rho - 0.8 * R) / (0.25 * R + 1)) ** 2) * 2.0)
-        D[y0:y1 + 1, x0:x1 + 1] *= 1.0 - depth * np.clip(prof, 0, 1.5)
+        D[at] *= 1.0 - depth * np.clip(prof, 0, 1.5)
     return D
 
 
@@ -816,12 +823,10 @@ def droplet_field(rng, H, W, tips, tip_r):
         lens = rng.uniform(-0.10, 0.28)
         depth = rng.uniform(0.25, 0.7)
         bright_line = rng.uniform(0.0, 0.25) if rng.random() < 0.5 else 0.0
-        m = int(R * 1.4 + 4 * wr + 6)
-        x0, x1 = max(int(cx) - m, 0), min(int(cx) + m, W - 1)
-        y0, y1 = max(int(cy) - m, 0), min(int(cy) + m, H - 1)
-        if x1 <= x0 or y1 <= y0:
+        window = square_window(cx, cy, int(R * 1.4 + 4 * wr + 6), H, W)
+        if window is None:
             continue
-        yy, xx = np.mgrid[y0:y1 + 1, x0:x1 + 1].astype(np.float64)
+        at, xx, yy = window
         dx, dy = xx - cx, yy - cy
         c, s = math.cos(rot), math.sin(rot)
         u, v = c * dx + s * dy, (-s * dx + c * dy) * ecc
@@ -833,7 +838,7 @@ def droplet_field(rng, H, W, tips, tip_r):
         f = 1.0 + lens * inside * np.clip(1 - (rho / Rb) ** 2, 0, 1)
         f *= 1.0 - depth * np.exp(-0.5 * ((sd + 0.5 * wr) / (0.35 * wr)) ** 2)
         f *= 1.0 + bright_line * np.exp(-0.5 * ((sd + 1.3 * wr + 1.5) / 0.8) ** 2)
-        F[y0:y1 + 1, x0:x1 + 1] *= f
+        F[at] *= f
         rims.append((cx, cy, R, rot, ecc, harm, hph, wr))
     return F, rims
 
@@ -870,16 +875,14 @@ def film_field(rng, H, W, tips, tip_r):
 
 
 def gauss_spot(G, cx, cy, sig, peak, H, W, elong=1.0, ang=0.0):
-    m = int(4 * sig * max(elong, 1.0) + 2)
-    x0, x1 = max(int(cx) - m, 0), min(int(cx) + m, W - 1)
-    y0, y1 = max(int(cy) - m, 0), min(int(cy) + m, H - 1)
-    if x1 <= x0 or y1 <= y0:
+    window = square_window(cx, cy, int(4 * sig * max(elong, 1.0) + 2), H, W)
+    if window is None:
         return
-    yy, xx = np.mgrid[y0:y1 + 1, x0:x1 + 1].astype(np.float64)
+    at, xx, yy = window
     dx, dy = xx - cx, yy - cy
     c, s = math.cos(ang), math.sin(ang)
     u, v = c * dx + s * dy, -s * dx + c * dy
-    G[y0:y1 + 1, x0:x1 + 1] += peak * np.exp(-0.5 * ((u / (sig * elong)) ** 2 + (v / sig) ** 2))
+    G[at] += peak * np.exp(-0.5 * ((u / (sig * elong)) ** 2 + (v / sig) ** 2))
 
 
 def illumination(rng, H, W, P):
