@@ -218,6 +218,18 @@ impl Default for GraphParams {
     }
 }
 
+/// `um` micrometres in pixels at `meters_per_pixel`, or `without_scale` pixels when the scale is
+/// not known.
+///
+/// ```
+/// use fiber_ends::detector::config::micrometres_in_pixels;
+/// assert!((micrometres_in_pixels(60.0, Some(2e-6), 16.0) - 30.0).abs() < 1e-9);
+/// assert_eq!(micrometres_in_pixels(60.0, None, 16.0), 16.0);
+/// ```
+pub fn micrometres_in_pixels(um: f64, meters_per_pixel: Option<f64>, without_scale: f64) -> f64 {
+    meters_per_pixel.map_or(without_scale, |scale| um * 1e-6 / scale)
+}
+
 impl GraphParams {
     /// These settings with the micrometer lengths converted to pixels at `meters_per_pixel`
     /// where they are set (non-zero) and the scale is known; the pixel settings otherwise.
@@ -258,9 +270,11 @@ impl GraphParams {
     /// assert_eq!(p.shortest_fiber_px(None), p.min_fiber_length_px);
     /// ```
     pub fn shortest_fiber_px(&self, meters_per_pixel: Option<f64>) -> f64 {
-        meters_per_pixel.map_or(self.min_fiber_length_px, |scale| {
-            self.min_fiber_length_um * 1e-6 / scale
-        })
+        micrometres_in_pixels(
+            self.min_fiber_length_um,
+            meters_per_pixel,
+            self.min_fiber_length_px,
+        )
     }
 
     /// The narrowest mean width of a reported fiber in pixels: `min_fiber_width_um` at
@@ -273,7 +287,7 @@ impl GraphParams {
     /// assert_eq!(p.narrowest_fiber_px(None), 0.0);
     /// ```
     pub fn narrowest_fiber_px(&self, meters_per_pixel: Option<f64>) -> f64 {
-        meters_per_pixel.map_or(0.0, |scale| self.min_fiber_width_um * 1e-6 / scale)
+        micrometres_in_pixels(self.min_fiber_width_um, meters_per_pixel, 0.0)
     }
 
     /// Checks ranges: every length and factor must be finite and non-negative, the steps and

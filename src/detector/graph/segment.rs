@@ -33,6 +33,7 @@
 use std::borrow::Cow;
 
 use crate::detector::components::Components;
+use crate::detector::config::micrometres_in_pixels;
 use crate::detector::fill_holes::fill_holes_in;
 use crate::detector::graph::box_blur::{box_blur, box_blur_in_place};
 use crate::detector::graph::glare::remove_glare;
@@ -192,7 +193,7 @@ pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegment
     let shortest_fiber_px = params.shortest_fiber_px(config.meters_per_pixel);
     let otsu_objects = (!close_to_background).then(|| {
         let mut fibers = otsu.fibers;
-        let in_px = |um: f64, px: f64| config.meters_per_pixel.map_or(px, |m| um * 1e-6 / m);
+        let in_px = |um: f64, px: f64| micrometres_in_pixels(um, config.meters_per_pixel, px);
         fill_lumens(
             &mut fibers,
             input,
