@@ -46,6 +46,12 @@ fn pipeline<M: Measurement>(c: &mut Criterion<M>, group_name: &str) {
         method: Method::Graph,
         ..DetectorConfig::default()
     };
+    // With the scale known, as in the node: the micrometer rules (line cutting, hole widths,
+    // minimum length and width) apply.
+    let graph_at_scale = DetectorConfig {
+        meters_per_pixel: Some(dry.truth.um_per_px * 1e-6),
+        ..graph.clone()
+    };
 
     let mut group = c.benchmark_group(group_name);
     group.sample_size(10);
@@ -60,6 +66,12 @@ fn pipeline<M: Measurement>(c: &mut Criterion<M>, group_name: &str) {
     });
     group.bench_function("graph_wet", |b| {
         b.iter(|| detect(black_box(&wet.image), &graph))
+    });
+    group.bench_function("graph_dry_at_scale", |b| {
+        b.iter(|| detect(black_box(&dry.image), &graph_at_scale))
+    });
+    group.bench_function("graph_wet_at_scale", |b| {
+        b.iter(|| detect(black_box(&wet.image), &graph_at_scale))
     });
     group.bench_function("paper_low_contrast", |b| {
         b.iter(|| detect(black_box(&faint.image), &paper))

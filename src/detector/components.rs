@@ -33,7 +33,7 @@ pub struct Components {
 
 /// Running sums over a component's pixels; integers, so exact.
 #[derive(Clone, Copy, Default)]
-struct Moments {
+pub(crate) struct Moments {
     count: u64,
     sum_x: u64,
     sum_y: u64,
@@ -47,7 +47,7 @@ struct Moments {
 }
 
 impl Moments {
-    fn starting_at(x: usize, y: usize) -> Self {
+    pub(crate) fn starting_at(x: usize, y: usize) -> Self {
         Moments {
             min_x: x,
             min_y: y,
@@ -59,7 +59,7 @@ impl Moments {
 
     /// Adds the pixels `start..end` of row `y`, with the closed forms of
     /// the sums of `x` and `x^2` over a range.
-    fn add_run(&mut self, y: usize, start: usize, end: usize) {
+    pub(crate) fn add_run(&mut self, y: usize, start: usize, end: usize) {
         // Sum of k^2 for k in 0..n.
         let squares_below = |n: u64| {
             if n == 0 {
@@ -105,7 +105,7 @@ impl Moments {
         2.0 * std::f64::consts::SQRT_2 * (uxx + uyy + common).sqrt()
     }
 
-    fn info(&self, width: usize, height: usize) -> ComponentInfo {
+    pub(crate) fn info(&self, width: usize, height: usize) -> ComponentInfo {
         ComponentInfo {
             pixel_count: self.count as usize,
             bbox: BoundingBox {

@@ -132,6 +132,14 @@ pub struct GraphParams {
     /// the fiber, but not by that much. `0` keeps them. Without a scale no width rule applies
     /// (at the lowest zoom a fiber is barely a pixel wide).
     pub min_fiber_width_um: f64,
+    /// When the scale is known, stretches of the mask narrower than this (by their mean
+    /// distance to the background) and longer than eight times this are lines (the edges of
+    /// water films and droplets, scratches) and are cut out before the objects are labelled, so
+    /// that a line touching a fiber does not make a tangle of it, µm. Default `9`: the thinnest
+    /// fibers are 16 µm thick, but a faint one's mask can be a few pixels narrower; at 12 µm
+    /// the synthetic sets lost thin fibers. A fiber's tapered tip or a twisted ribbon is
+    /// narrower only over a short stretch, which is kept. `0` cuts nothing.
+    pub line_width_um: f64,
     /// Segmentation by hysteresis for faint fibers: pixels this fraction of the way from the
     /// background level to Otsu's level join the Otsu pixels they touch; `0` turns it off
     /// (plain Otsu, as the paper). Default `0`: on the synthetic sets `0.5` lowered recall
@@ -203,6 +211,7 @@ impl Default for GraphParams {
             min_graspable_length_um: 0.0,
             min_fiber_length_um: 200.0,
             min_fiber_width_um: 6.0,
+            line_width_um: 9.0,
             hysteresis_weak_fraction: 0.0,
             border_margin_px: 2.0,
             min_fiber_length_px: 40.0,
@@ -290,6 +299,19 @@ impl GraphParams {
         micrometres_in_pixels(self.min_fiber_width_um, meters_per_pixel, 0.0)
     }
 
+    /// The width under which a long stretch of the mask is a line, in pixels: `line_width_um`
+    /// at `meters_per_pixel` when the scale is known, else 0 (no line is cut).
+    ///
+    /// ```
+    /// use fiber_ends::detector::GraphParams;
+    /// let p = GraphParams::default();
+    /// assert_eq!(p.line_width_px(Some(2e-6)), 4.5); // 9 µm at 2 µm/px
+    /// assert_eq!(p.line_width_px(None), 0.0);
+    /// ```
+    pub fn line_width_px(&self, meters_per_pixel: Option<f64>) -> f64 {
+        micrometres_in_pixels(self.line_width_um, meters_per_pixel, 0.0)
+    }
+
     /// Checks ranges: every length and factor must be finite and non-negative, the steps and
     /// windows positive, the angles within (0, 180].
     pub fn validate(&self) -> Result<(), ConfigError> {
@@ -333,6 +355,7 @@ impl GraphParams {
             ),
             ("graph.min_fiber_length_um", self.min_fiber_length_um),
             ("graph.min_fiber_width_um", self.min_fiber_width_um),
+            ("graph.line_width_um", self.line_width_um),
             (
                 "graph.hysteresis_weak_fraction",
                 self.hysteresis_weak_fraction,

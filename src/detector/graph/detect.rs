@@ -333,6 +333,54 @@ mod tests {
     }
 
     #[test]
+    fn meniscus_lines_across_a_fiber_neither_tangle_it_nor_count_as_fibers() {
+        // At 2 µm/px: a fiber 12 px wide (24 µm) from x = 40 to x = 260, crossed by a meniscus
+        // line 2 px wide (4 µm) from the top edge to the bottom edge and by a droplet's rim as
+        // thin, 120 px across. The lines would make one tangle of the fiber, and the
+        // background inside the rim would be filled into a blob.
+        let (w, h) = (300, 200);
+        let mut pixels = vec![220u8; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let fiber = (94..106).contains(&y) && (40..260).contains(&x);
+                let line = (60 + y / 4..62 + y / 4).contains(&x);
+                let r = (x as f64 - 170.0).hypot(y as f64 - 100.0);
+                let rim = (59.0..61.0).contains(&r);
+                if fiber || line || rim {
+                    pixels[y * w + x] = 60;
+                }
+            }
+        }
+        let image = GrayImage::from_u8(w, h, pixels).unwrap();
+        let at = |line_width_um| DetectorConfig {
+            method: Method::Graph,
+            meters_per_pixel: Some(2e-6),
+            graph: crate::detector::GraphParams {
+                line_width_um,
+                ..Default::default()
+            },
+            ..DetectorConfig::default()
+        };
+        let d = detect_graph(&image, &at(9.0));
+        assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
+        let fiber = &d.fibers[0];
+        assert!(!fiber.flags.contains(&FiberFlag::Entangled));
+        let mut xs: Vec<f64> = fiber.endpoints_px.iter().map(|e| e[0]).collect();
+        xs.sort_by(f64::total_cmp);
+        assert!(
+            (xs[0] - 39.5).abs() < 2.0 && (xs[1] - 259.5).abs() < 2.0,
+            "{xs:?}"
+        );
+        // Without the line rule the fiber and the lines are one entangled object.
+        let uncut = detect_graph(&image, &at(0.0));
+        assert!(!uncut.fibers.is_empty());
+        assert!(uncut
+            .fibers
+            .iter()
+            .all(|f| f.flags.contains(&FiberFlag::Entangled)));
+    }
+
+    #[test]
     fn fines_under_the_minimum_length_are_dropped_only_with_a_scale() {
         let image = straight_fiber();
         let at = |meters_per_pixel| DetectorConfig {
