@@ -4,10 +4,11 @@
 
 use super::bridge::bridge_cracks;
 use super::faint_tip::{GreyLevels, BODY_SHARE, SMOOTHED_BODY_SHARE};
+use super::holes::{fill_narrow_holes, WIDEST_FIBER_UM};
 use super::segment::segment_graph;
 use super::{analyse_component, crop_where};
 use crate::detector::components::Components;
-use crate::detector::fill_holes::fill_holes;
+use crate::detector::config::micrometres_in_pixels;
 use crate::detector::thinning::thin;
 use crate::detector::{Detection, DetectorConfig, Fiber, FiberFlag, GrayImage, Mask, Polarity};
 
@@ -95,8 +96,12 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
         let mut mask = segmentation.mask.clone();
         let labels = &segmentation.components.labels;
         if bridge_cracks(&mut mask, &skeleton, labels, gap_grey.as_ref()) > 0 {
-            let components =
-                Components::label(&fill_holes(&mask)).into_filtered(config.min_object_pixels, 0.0);
+            // A bridged crack can close a hole; the background it closes in stays open as it
+            // did before bridging.
+            let widest_hole =
+                micrometres_in_pixels(WIDEST_FIBER_UM, config.meters_per_pixel, f64::INFINITY);
+            fill_narrow_holes(&mut mask, widest_hole);
+            let components = Components::label(&mask).into_filtered(config.min_object_pixels, 0.0);
             let joined = components.mask();
             skeleton = rethin_changed(skeleton, &segmentation.mask, &joined, &components);
             segmentation.mask = joined;
@@ -240,6 +245,7 @@ fn is_fiber_sized(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::detector::fill_holes::fill_holes;
     use crate::detector::Method;
 
     /// A dark straight fiber 5 px wide and about 80 px long.
