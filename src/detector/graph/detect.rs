@@ -387,6 +387,47 @@ mod tests {
     }
 
     #[test]
+    fn bridging_a_cracked_ring_does_not_fill_the_background_it_closes() {
+        // At 1 µm/px a fiber curled into a ring 15 px wide and 120 px across, cracked in two
+        // places: bridging the cracks closes the ring, and the disk of background inside it,
+        // over 100 µm across, is wider than any fiber could hold.
+        let (w, h) = (200, 200);
+        let mut pixels = vec![220u8; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let (dx, dy) = (x as f64 - 100.0, y as f64 - 100.0);
+                let on_ring = (dx.hypot(dy) - 60.0).abs() <= 7.0;
+                let cracked = dy.abs() < 1.0;
+                if on_ring && !cracked {
+                    pixels[y * w + x] = 50;
+                }
+            }
+        }
+        let image = GrayImage::from_u8(w, h, pixels).unwrap();
+        let config = DetectorConfig {
+            method: Method::Graph,
+            meters_per_pixel: Some(1e-6),
+            graph: crate::detector::GraphParams {
+                min_fiber_length_um: 0.0,
+                ..Default::default()
+            },
+            ..DetectorConfig::default()
+        };
+        let d = detect_graph(&image, &config);
+        assert_eq!(d.fibers.len(), 1, "the cracks are bridged: {:?}", d.fibers);
+        let m = d.fibers[0]
+            .measurements
+            .as_ref()
+            .expect("graph measurements");
+        assert!(
+            d.fibers[0].pixel_count < 8000,
+            "a ring, not a disk: {}",
+            d.fibers[0].pixel_count
+        );
+        assert!(m.mean_width_px < 20.0, "{}", m.mean_width_px);
+    }
+
+    #[test]
     fn fines_under_the_minimum_length_are_dropped_only_with_a_scale() {
         let image = straight_fiber();
         let at = |meters_per_pixel| DetectorConfig {
