@@ -73,7 +73,7 @@
         # Stretches of the mask narrower than this (micrometers at the node's scale)
         # and longer than 8 times it are lines (water-film and droplet edges) and are
         # cut out before the objects are labelled; 0 = cut nothing.
-        line_width_um: 9.0
+        line_width_um: 7.0
         # Hysteresis for faint fibers: pixels this fraction of the way from the
         # background level to Otsu's join the Otsu pixels they touch; 0 = off.
         hysteresis_weak_fraction: 0.0

@@ -135,10 +135,11 @@ pub struct GraphParams {
     /// When the scale is known, stretches of the mask narrower than this (by their mean
     /// distance to the background) and longer than eight times this are lines (the edges of
     /// water films and droplets, scratches) and are cut out before the objects are labelled, so
-    /// that a line touching a fiber does not make a tangle of it, µm. Default `9`: the thinnest
-    /// fibers are 16 µm thick, but a faint one's mask can be a few pixels narrower; at 12 µm
-    /// the synthetic sets lost thin fibers. A fiber's tapered tip or a twisted ribbon is
-    /// narrower only over a short stretch, which is kept. `0` cuts nothing.
+    /// that a line touching a fiber does not make a tangle of it, µm. Default `7`: the thinnest
+    /// fibers are 16 µm thick, but a faint one's mask can be a few pixels narrower (at 12 µm
+    /// the synthetic sets lost thin fibers, at 9 µm one), and at the node's default scale of
+    /// 1 µm/px the limit is 7 px. A fiber's tapered tip or a twisted ribbon is narrower only
+    /// over a short stretch, which is kept. `0` cuts nothing.
     pub line_width_um: f64,
     /// Segmentation by hysteresis for faint fibers: pixels this fraction of the way from the
     /// background level to Otsu's level join the Otsu pixels they touch; `0` turns it off
@@ -211,7 +212,7 @@ impl Default for GraphParams {
             min_graspable_length_um: 0.0,
             min_fiber_length_um: 200.0,
             min_fiber_width_um: 6.0,
-            line_width_um: 9.0,
+            line_width_um: 7.0,
             hysteresis_weak_fraction: 0.0,
             border_margin_px: 2.0,
             min_fiber_length_px: 40.0,
@@ -305,7 +306,7 @@ impl GraphParams {
     /// ```
     /// use fiber_ends::detector::GraphParams;
     /// let p = GraphParams::default();
-    /// assert_eq!(p.line_width_px(Some(2e-6)), 4.5); // 9 µm at 2 µm/px
+    /// assert_eq!(p.line_width_px(Some(2e-6)), 3.5); // 7 µm at 2 µm/px
     /// assert_eq!(p.line_width_px(None), 0.0);
     /// ```
     pub fn line_width_px(&self, meters_per_pixel: Option<f64>) -> f64 {

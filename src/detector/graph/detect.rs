@@ -358,16 +358,17 @@ mod tests {
             }
         }
         let image = GrayImage::from_u8(w, h, pixels).unwrap();
+        use crate::detector::GraphParams;
         let at = |line_width_um| DetectorConfig {
             method: Method::Graph,
             meters_per_pixel: Some(2e-6),
-            graph: crate::detector::GraphParams {
+            graph: GraphParams {
                 line_width_um,
                 ..Default::default()
             },
             ..DetectorConfig::default()
         };
-        let d = detect_graph(&image, &at(9.0));
+        let d = detect_graph(&image, &at(GraphParams::default().line_width_um));
         assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
         let fiber = &d.fibers[0];
         assert!(!fiber.flags.contains(&FiberFlag::Entangled));
