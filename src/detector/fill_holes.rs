@@ -1,7 +1,7 @@
 //! Morphological hole filling as MATLAB `imfill(bw, 'holes')` does it
 //! (paper section 3.1): the holes and cracks inside fibers become foreground.
 
-use super::runs::{connected_runs, Connectivity};
+use super::runs::{connected_runs, set_runs, Connectivity, Run};
 use super::Mask;
 
 /// Returns `mask` with every hole filled: a background pixel that cannot be
@@ -33,20 +33,24 @@ pub fn fill_holes(mask: &Mask) -> Mask {
 
 /// [`fill_holes`], filling `mask` itself instead of a copy.
 pub fn fill_holes_in(mut mask: Mask) -> Mask {
+    let (runs, roots, is_hole) = hole_runs(&mask);
+    set_runs(&mut mask, &runs, &roots, &is_hole, true);
+    mask
+}
+
+/// The background runs of `mask` in raster order, each with the root run of its 4-connected
+/// set, and for each root whether its set is a hole: background that cannot reach the image
+/// border.
+pub(crate) fn hole_runs(mask: &Mask) -> (Vec<Run>, Vec<usize>, Vec<bool>) {
     let (width, height) = (mask.width, mask.height);
-    let (runs, roots) = connected_runs(&mask, false, Connectivity::Four);
-    let mut reaches_border = vec![false; runs.len()];
+    let (runs, roots) = connected_runs(mask, false, Connectivity::Four);
+    let mut is_hole = vec![true; runs.len()];
     for (run, &root) in runs.iter().zip(&roots) {
         if run.y == 0 || run.y + 1 == height || run.start == 0 || run.end == width {
-            reaches_border[root] = true;
+            is_hole[root] = false;
         }
     }
-    for (run, &root) in runs.iter().zip(&roots) {
-        if !reaches_border[root] {
-            mask.data[run.y * width + run.start..run.y * width + run.end].fill(true);
-        }
-    }
-    mask
+    (runs, roots, is_hole)
 }
 
 #[cfg(test)]

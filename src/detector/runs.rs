@@ -36,12 +36,7 @@ pub(crate) fn connected_runs(
     for y in 0..mask.height {
         row_first.push(runs.len());
         let row = &mask.data[y * mask.width..(y + 1) * mask.width];
-        let mut x = 0;
-        while let Some(start) = first_equal(row, x, value) {
-            let end = first_equal(row, start, !value).unwrap_or(row.len());
-            runs.push(Run { y, start, end });
-            x = end;
-        }
+        runs.extend(runs_in_row(row, value).map(|(start, end)| Run { y, start, end }));
     }
     row_first.push(runs.len());
 
@@ -67,6 +62,37 @@ pub(crate) fn connected_runs(
     }
     let roots = (0..runs.len()).map(|i| find(&mut parent, i)).collect();
     (runs, roots)
+}
+
+/// Sets to `value`, in `mask`, the pixels of every run whose set `pick` selects (by the root
+/// run [`connected_runs`] tags it with). Returns how many pixels that was.
+pub(crate) fn set_runs(
+    mask: &mut Mask,
+    runs: &[Run],
+    roots: &[usize],
+    pick: &[bool],
+    value: bool,
+) -> usize {
+    let mut count = 0;
+    for (run, &root) in runs.iter().zip(roots) {
+        if pick[root] {
+            let row = run.y * mask.width;
+            mask.data[row + run.start..row + run.end].fill(value);
+            count += run.end - run.start;
+        }
+    }
+    count
+}
+
+/// The maximal runs of `value` in `row`, left to right, as `(start, end)` column ranges.
+pub(crate) fn runs_in_row(row: &[bool], value: bool) -> impl Iterator<Item = (usize, usize)> + '_ {
+    let mut from = 0;
+    std::iter::from_fn(move || {
+        let start = first_equal(row, from, value)?;
+        let end = first_equal(row, start, !value).unwrap_or(row.len());
+        from = end;
+        Some((start, end))
+    })
 }
 
 /// The first index `>= from` where `row` holds `value`. Runs are long, so eight pixels are

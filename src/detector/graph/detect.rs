@@ -4,11 +4,10 @@
 
 use super::bridge::bridge_cracks;
 use super::faint_tip::{GreyLevels, BODY_SHARE, SMOOTHED_BODY_SHARE};
-use super::holes::{fill_narrow_holes, WIDEST_FIBER_UM};
+use super::holes::{fill_narrow_holes, widest_hole_px};
 use super::segment::segment_graph;
 use super::{analyse_component, crop_where};
 use crate::detector::components::Components;
-use crate::detector::config::micrometres_in_pixels;
 use crate::detector::thinning::thin;
 use crate::detector::{Detection, DetectorConfig, Fiber, FiberFlag, GrayImage, Mask, Polarity};
 
@@ -98,9 +97,7 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
         if bridge_cracks(&mut mask, &skeleton, labels, gap_grey.as_ref()) > 0 {
             // A bridged crack can close a hole; the background it closes in stays open as it
             // did before bridging.
-            let widest_hole =
-                micrometres_in_pixels(WIDEST_FIBER_UM, config.meters_per_pixel, f64::INFINITY);
-            fill_narrow_holes(&mut mask, widest_hole);
+            fill_narrow_holes(&mut mask, widest_hole_px(config.meters_per_pixel));
             let components = Components::label(&mask).into_filtered(config.min_object_pixels, 0.0);
             let joined = components.mask();
             skeleton = rethin_changed(skeleton, &segmentation.mask, &joined, &components);

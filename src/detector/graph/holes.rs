@@ -7,11 +7,26 @@
 //! runs through the background; here it stays background.
 
 use super::distance::squared_euclidean_distance;
-use crate::detector::runs::{connected_runs, Connectivity};
+use crate::detector::components::Moments;
+use crate::detector::config::micrometres_in_pixels;
+use crate::detector::fill_holes::hole_runs;
+use crate::detector::runs::set_runs;
 use crate::detector::Mask;
 
 /// The widest fibers are 70 µm thick (paper section 1): a hole inside one is narrower.
 pub const WIDEST_FIBER_UM: f64 = 70.0;
+
+/// The widest hole a fiber can hold, in pixels at `meters_per_pixel`: [`WIDEST_FIBER_UM`], or
+/// without a scale no limit, which fills every hole as the paper's `imfill` does.
+///
+/// ```
+/// use fiber_ends::detector::graph::holes::widest_hole_px;
+/// assert_eq!(widest_hole_px(Some(2e-6)), 35.0);
+/// assert_eq!(widest_hole_px(None), f64::INFINITY);
+/// ```
+pub fn widest_hole_px(meters_per_pixel: Option<f64>) -> f64 {
+    micrometres_in_pixels(WIDEST_FIBER_UM, meters_per_pixel, f64::INFINITY)
+}
 
 /// Fills, in `mask`, every hole (background that cannot be reached from the image border
 /// through 4-connected background, as in [`fill_holes`](crate::detector::fill_holes::fill_holes))
@@ -35,35 +50,28 @@ pub const WIDEST_FIBER_UM: f64 = 70.0;
 /// ```
 pub fn fill_narrow_holes(mask: &mut Mask, max_width: f64) -> usize {
     let width = mask.width;
-    let (runs, roots) = connected_runs(mask, false, Connectivity::Four);
-    let mut reaches_border = vec![false; runs.len()];
-    // Bounding box of each hole, by its root run: x0, y0, x1, y1 (exclusive ends).
-    let mut bounds = vec![[usize::MAX, usize::MAX, 0, 0]; runs.len()];
+    let (runs, roots, is_hole) = hole_runs(mask);
+    let mut extents: Vec<Option<Moments>> = vec![None; runs.len()];
     for (run, &root) in runs.iter().zip(&roots) {
-        if run.y == 0 || run.y + 1 == mask.height || run.start == 0 || run.end == width {
-            reaches_border[root] = true;
+        if is_hole[root] {
+            extents[root]
+                .get_or_insert_with(|| Moments::starting_at(run.start, run.y))
+                .add_run(run.y, run.start, run.end);
         }
-        let b = &mut bounds[root];
-        *b = [
-            b[0].min(run.start),
-            b[1].min(run.y),
-            b[2].max(run.end),
-            b[3].max(run.y + 1),
-        ];
     }
     // A hole no wider than the limit in one direction of its box is narrow enough; the others
     // are measured, each in its own box, by the distance transform.
     let mut narrow = vec![false; runs.len()];
-    for (root, b) in bounds.iter().enumerate() {
-        if roots[root] != root || reaches_border[root] {
+    for (root, extent) in extents.iter().enumerate() {
+        let Some(extent) = extent else {
             continue;
-        }
-        let (w, h) = (b[2] - b[0], b[3] - b[1]);
-        narrow[root] = (w.min(h) as f64) <= max_width || {
-            let mut hole = Mask::new(w + 2, h + 2);
+        };
+        let b = extent.info(width, mask.height).bbox;
+        narrow[root] = (b.width.min(b.height) as f64) <= max_width || {
+            let mut hole = Mask::new(b.width + 2, b.height + 2);
             for (run, _) in runs.iter().zip(&roots).filter(|(_, &r)| r == root) {
-                let row = (run.y - b[1] + 1) * (w + 2);
-                hole.data[row + run.start - b[0] + 1..row + run.end - b[0] + 1].fill(true);
+                let row = (run.y - b.y + 1) * (b.width + 2);
+                hole.data[row + run.start - b.x + 1..row + run.end - b.x + 1].fill(true);
             }
             let deepest = squared_euclidean_distance(&hole)
                 .into_iter()
@@ -71,14 +79,7 @@ pub fn fill_narrow_holes(mask: &mut Mask, max_width: f64) -> usize {
             2.0 * deepest.sqrt() - 1.0 <= max_width
         };
     }
-    let mut filled = 0;
-    for (run, &root) in runs.iter().zip(&roots) {
-        if narrow[root] {
-            mask.data[run.y * width + run.start..run.y * width + run.end].fill(true);
-            filled += run.end - run.start;
-        }
-    }
-    filled
+    set_runs(mask, &runs, &roots, &narrow, true)
 }
 
 #[cfg(test)]

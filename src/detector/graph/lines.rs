@@ -12,7 +12,7 @@
 //! long ones are removed.
 
 use crate::detector::components::Moments;
-use crate::detector::runs::{connected_runs, first_equal, Connectivity, Run};
+use crate::detector::runs::{connected_runs, runs_in_row, set_runs, Connectivity, Run};
 use crate::detector::Mask;
 
 /// Length, in widths of the narrowest fiber, of the longest thin piece that is given back: a
@@ -98,14 +98,7 @@ pub fn cut_thin_lines(mask: &mut Mask, min_width: f64) -> usize {
             !dead_end && info.major_axis_length > longest && mean_width < min_width
         })
         .collect();
-    let mut removed = 0;
-    for (run, &root) in runs.iter().zip(&roots) {
-        if is_line[root] {
-            mask.data[run.y * w + run.start..run.y * w + run.end].fill(false);
-            removed += run.end - run.start;
-        }
-    }
-    removed
+    set_runs(mask, &runs, &roots, &is_line, false)
 }
 
 /// For each piece of `thin` (by the root run `roots` gives its runs), the number of places
@@ -283,15 +276,7 @@ fn subtract_runs(a: &[(usize, usize)], b: &[(usize, usize)]) -> Vec<(usize, usiz
 
 /// The runs of mask pixels in row `y`, as `(start, end)` column ranges.
 fn row_runs(mask: &Mask, y: usize) -> Vec<(usize, usize)> {
-    let row = &mask.data[y * mask.width..(y + 1) * mask.width];
-    let mut runs = Vec::new();
-    let mut x = 0;
-    while let Some(start) = first_equal(row, x, true) {
-        let end = first_equal(row, start, false).unwrap_or(row.len());
-        runs.push((start, end));
-        x = end;
-    }
-    runs
+    runs_in_row(&mask.data[y * mask.width..(y + 1) * mask.width], true).collect()
 }
 
 /// The columns two sorted lists of disjoint runs share.

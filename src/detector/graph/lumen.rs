@@ -11,7 +11,7 @@
 //! the arms of a curled one, is not: a short run of pixels between two pieces of the mask, along
 //! a row or a column, that is darker than the background all along is filled.
 
-use crate::detector::runs::first_equal;
+use crate::detector::runs::runs_in_row;
 use crate::detector::{GrayImage, Mask, Polarity};
 
 /// Noise deviations towards the fibers' side beyond which a pixel is darker than the background.
@@ -69,9 +69,7 @@ pub fn fill_lumens(
     for y in 0..h {
         let row = &mask.data[y * w..(y + 1) * w];
         let mut previous_end: Option<usize> = None;
-        let mut from = 0;
-        while let Some(run_start) = first_equal(row, from, true) {
-            let run_end = first_equal(row, run_start, false).unwrap_or(w);
+        for (run_start, run_end) in runs_in_row(row, true) {
             if let Some(gap_start) = previous_end {
                 let len = run_start - gap_start;
                 if len <= max_gap {
@@ -106,7 +104,6 @@ pub fn fill_lumens(
                 *last = Some(y);
             }
             previous_end = Some(run_end);
-            from = run_end;
         }
     }
     let mut filled = 0;

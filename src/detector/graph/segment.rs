@@ -37,7 +37,7 @@ use crate::detector::config::micrometres_in_pixels;
 use crate::detector::fill_holes::fill_holes_in;
 use crate::detector::graph::box_blur::{box_blur, box_blur_in_place};
 use crate::detector::graph::glare::remove_glare;
-use crate::detector::graph::holes::{fill_narrow_holes, WIDEST_FIBER_UM};
+use crate::detector::graph::holes::{fill_narrow_holes, widest_hole_px};
 use crate::detector::graph::hysteresis::grow;
 use crate::detector::graph::lines::cut_thin_lines;
 use crate::detector::graph::lumen::fill_lumens;
@@ -205,8 +205,7 @@ pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegment
             in_px(MAX_LUMEN_UM, MAX_LUMEN_PX).round() as usize,
             in_px(MIN_LUMEN_LENGTH_UM, MIN_LUMEN_LENGTH_PX),
         );
-        let widest_hole = in_px(WIDEST_FIBER_UM, f64::INFINITY);
-        fill_narrow_holes(&mut fibers, widest_hole);
+        fill_narrow_holes(&mut fibers, widest_hole_px(config.meters_per_pixel));
         cut_thin_lines(&mut fibers, params.line_width_px(config.meters_per_pixel));
         let filled = fibers;
         let labelled = Components::label(&filled);
