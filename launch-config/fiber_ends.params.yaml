@@ -74,6 +74,10 @@
         # and longer than 8 times it are lines (water-film and droplet edges) and are
         # cut out before the objects are labelled; 0 = cut nothing.
         line_width_um: 7.0
+        # Stretches narrower than this that leave a fiber at an angle and run on to
+        # another fiber or to the border are lines too (wider meniscus lines and
+        # droplet rims); stretches with a free end are kept; 0 = cut nothing.
+        joining_line_width_um: 12.0
         # Hysteresis for faint fibers: pixels this fraction of the way from the
         # background level to Otsu's join the Otsu pixels they touch; 0 = off.
         hysteresis_weak_fraction: 0.0

@@ -105,6 +105,26 @@ impl Moments {
         2.0 * std::f64::consts::SQRT_2 * (uxx + uyy + common).sqrt()
     }
 
+    pub(crate) fn pixel_count(&self) -> u64 {
+        self.count
+    }
+
+    /// Unit direction of the major axis of the same ellipse as [`Self::major_axis_length`], and
+    /// the ratio of its moments along and across that axis (1 for a disk, large for a line);
+    /// `None` with fewer than three pixels.
+    pub(crate) fn principal_axis(&self) -> Option<([f64; 2], f64)> {
+        if self.count < 3 {
+            return None;
+        }
+        let uxx = self.central(self.sum_xx, self.sum_x, self.sum_x) + 1.0 / 12.0;
+        let uyy = self.central(self.sum_yy, self.sum_y, self.sum_y) + 1.0 / 12.0;
+        let uxy = self.central(self.sum_xy, self.sum_x, self.sum_y);
+        let common = ((uxx - uyy).powi(2) + 4.0 * uxy * uxy).sqrt();
+        let (along, across) = (uxx + uyy + common, uxx + uyy - common);
+        let angle = 0.5 * (2.0 * uxy).atan2(uxx - uyy);
+        Some(([angle.cos(), angle.sin()], along / across.max(1e-12)))
+    }
+
     pub(crate) fn info(&self, width: usize, height: usize) -> ComponentInfo {
         ComponentInfo {
             pixel_count: self.count as usize,

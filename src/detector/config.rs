@@ -141,6 +141,15 @@ pub struct GraphParams {
     /// 1 µm/px the limit is 7 px. A fiber's tapered tip or a twisted ribbon is narrower only
     /// over a short stretch, which is kept. `0` cuts nothing.
     pub line_width_um: f64,
+    /// Long stretches of the mask narrower than this that leave a fiber at an angle and run on
+    /// to another fiber or to the border are lines too (the wider meniscus lines and droplet
+    /// rims), and are cut out with the thin ones, µm. Default `12`: under the 16 µm of the
+    /// thinnest fibers, whose masks can be a few pixels narrower. Unlike `line_width_um` it
+    /// leaves every stretch with a free end (a thin fiber resting on another, or leaving the
+    /// frame alone) and every stretch that goes on in the direction of the thicker mask at both
+    /// ends (a fiber narrowing and widening again), so it can be as wide as the thinnest
+    /// fibers' masks. `0` cuts nothing.
+    pub joining_line_width_um: f64,
     /// Segmentation by hysteresis for faint fibers: pixels this fraction of the way from the
     /// background level to Otsu's level join the Otsu pixels they touch; `0` turns it off
     /// (plain Otsu, as the paper). Default `0`: on the synthetic sets `0.5` lowered recall
@@ -213,6 +222,7 @@ impl Default for GraphParams {
             min_fiber_length_um: 200.0,
             min_fiber_width_um: 6.0,
             line_width_um: 7.0,
+            joining_line_width_um: 12.0,
             hysteresis_weak_fraction: 0.0,
             border_margin_px: 2.0,
             min_fiber_length_px: 40.0,
@@ -313,6 +323,19 @@ impl GraphParams {
         micrometres_in_pixels(self.line_width_um, meters_per_pixel, 0.0)
     }
 
+    /// The width under which a long stretch of the mask that joins fibers at an angle is a line,
+    /// in pixels: `joining_line_width_um` at `meters_per_pixel` when the scale is known, else 0.
+    ///
+    /// ```
+    /// use fiber_ends::detector::GraphParams;
+    /// let p = GraphParams::default();
+    /// assert_eq!(p.joining_line_width_px(Some(3e-6)), 4.0); // 12 µm at 3 µm/px
+    /// assert_eq!(p.joining_line_width_px(None), 0.0);
+    /// ```
+    pub fn joining_line_width_px(&self, meters_per_pixel: Option<f64>) -> f64 {
+        micrometres_in_pixels(self.joining_line_width_um, meters_per_pixel, 0.0)
+    }
+
     /// Checks ranges: every length and factor must be finite and non-negative, the steps and
     /// windows positive, the angles within (0, 180].
     pub fn validate(&self) -> Result<(), ConfigError> {
@@ -357,6 +380,7 @@ impl GraphParams {
             ("graph.min_fiber_length_um", self.min_fiber_length_um),
             ("graph.min_fiber_width_um", self.min_fiber_width_um),
             ("graph.line_width_um", self.line_width_um),
+            ("graph.joining_line_width_um", self.joining_line_width_um),
             (
                 "graph.hysteresis_weak_fraction",
                 self.hysteresis_weak_fraction,

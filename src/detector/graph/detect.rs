@@ -356,16 +356,21 @@ mod tests {
         }
         let image = GrayImage::from_u8(w, h, pixels).unwrap();
         use crate::detector::GraphParams;
-        let at = |line_width_um| DetectorConfig {
+        let at = |line_width_um, joining_line_width_um| DetectorConfig {
             method: Method::Graph,
             meters_per_pixel: Some(2e-6),
             graph: GraphParams {
                 line_width_um,
+                joining_line_width_um,
                 ..Default::default()
             },
             ..DetectorConfig::default()
         };
-        let d = detect_graph(&image, &at(GraphParams::default().line_width_um));
+        let defaults = GraphParams::default();
+        let d = detect_graph(
+            &image,
+            &at(defaults.line_width_um, defaults.joining_line_width_um),
+        );
         assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
         let fiber = &d.fibers[0];
         assert!(!fiber.flags.contains(&FiberFlag::Entangled));
@@ -376,12 +381,52 @@ mod tests {
             "{xs:?}"
         );
         // Without the line rule the fiber and the lines are one entangled object.
-        let uncut = detect_graph(&image, &at(0.0));
+        let uncut = detect_graph(&image, &at(0.0, 0.0));
         assert!(!uncut.fibers.is_empty());
         assert!(uncut
             .fibers
             .iter()
             .all(|f| f.flags.contains(&FiberFlag::Entangled)));
+    }
+
+    #[test]
+    fn a_meniscus_line_as_wide_as_a_thin_fiber_does_not_tangle_the_fiber_it_crosses() {
+        // At 2 µm/px: a fiber 14 px wide (28 µm) crossed at 76 degrees by a line 5 px wide
+        // (10 µm) from the top edge to the bottom edge: wider than the 7 µm line width, under
+        // the 12 µm joining width.
+        let (w, h) = (300, 200);
+        let mut pixels = vec![220u8; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let fiber = (93..107).contains(&y) && (40..260).contains(&x);
+                let line = (100 + y / 4..105 + y / 4).contains(&x);
+                if fiber || line {
+                    pixels[y * w + x] = 60;
+                }
+            }
+        }
+        let image = GrayImage::from_u8(w, h, pixels).unwrap();
+        let at = |joining_line_width_um| DetectorConfig {
+            method: Method::Graph,
+            meters_per_pixel: Some(2e-6),
+            graph: crate::detector::GraphParams {
+                joining_line_width_um,
+                ..Default::default()
+            },
+            ..DetectorConfig::default()
+        };
+        // One fiber, not entangled, with both its ends.
+        let clean = |d: &Detection| {
+            d.fibers.len() == 1 && !d.fibers[0].flags.contains(&FiberFlag::Entangled) && {
+                let mut xs: Vec<f64> = d.fibers[0].endpoints_px.iter().map(|e| e[0]).collect();
+                xs.sort_by(f64::total_cmp);
+                (xs[0] - 39.5).abs() < 2.0 && (xs[1] - 259.5).abs() < 2.0
+            }
+        };
+        let d = detect_graph(&image, &at(12.0));
+        assert!(clean(&d), "{:?}", d.fibers);
+        // Without the rule the line takes the fiber's left half.
+        assert!(!clean(&detect_graph(&image, &at(0.0))));
     }
 
     #[test]

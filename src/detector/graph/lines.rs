@@ -9,7 +9,9 @@
 //! narrower than the narrowest fiber: the mask is opened with a disk that the narrowest fiber
 //! holds, and of what the opening takes away, the short pieces (a fiber's tapered tip, a
 //! twisted ribbon's narrow stretch, the stub where a line meets a fiber) are given back and the
-//! long ones are removed.
+//! long ones are removed. Lines as wide as the thinnest fibers' masks are told from them by
+//! where they go: such a line leaves a fiber at an angle and runs on to another or to the
+//! border, while a thin fiber has a free end or goes on in the direction of the thicker mask.
 
 use crate::detector::components::Moments;
 use crate::detector::runs::{connected_runs, runs_in_row, set_runs, Connectivity, Run};
@@ -42,6 +44,52 @@ pub const LONGEST_THIN_PIECE_WIDTHS: f64 = 8.0;
 /// assert!(!mask.get(100, 30) && !mask.get(10, 31)); // the line is gone on both sides
 /// ```
 pub fn cut_thin_lines(mask: &mut Mask, min_width: f64) -> usize {
+    cut_pieces(mask, min_width, Rule::Thin)
+}
+
+/// Removes from `mask` every piece of it narrower than `max_width` pixels, longer than
+/// [`LONGEST_THIN_PIECE_WIDTHS`] times that, that leaves a fiber at an angle and runs on to
+/// another fiber or to the border: the meniscus lines and droplet rims as wide as the thinnest
+/// fibers' masks, which [`cut_thin_lines`] must leave. The pieces are found as there; the
+/// thicker mask a piece joins is a knob where it is less than twice the opening's disk (the
+/// blunt tip of a thin fiber, which ends there), and is crossed where its principal axis, within
+/// [`JOIN_REACH_WIDTHS`] widths of the join, turns off the piece's by more than
+/// [`MAX_JOIN_TURN_DEG`]. A piece is cut when it joins two places that are no knobs, or one and
+/// the border, and is crossed at one of them: a fiber that narrows over a stretch goes on in its
+/// own direction at both ends, and a thin fiber resting on another with its tip in the open, or
+/// leaving the frame alone, has a free end. Returns the number of pixels removed.
+///
+/// ```
+/// use fiber_ends::detector::Mask;
+/// use fiber_ends::detector::graph::lines::{cut_joining_lines, cut_thin_lines};
+/// // A bar 12 px wide, crossed square by a line 4 px wide that runs on to the border.
+/// let mut mask = Mask::new(140, 60);
+/// for y in 0..60 {
+///     for x in 0..140 {
+///         let bar = (60..72).contains(&x) && (5..55).contains(&y);
+///         mask.set(x, y, bar || (28..32).contains(&y));
+///     }
+/// }
+/// // As wide as a thin fiber's mask at a 3 px line width, so not a thin line.
+/// assert_eq!(cut_thin_lines(&mut mask, 3.0), 0);
+/// cut_joining_lines(&mut mask, 6.0);
+/// assert!(mask.get(65, 20) && mask.get(65, 30)); // the bar stays, through the crossing
+/// assert!(!mask.get(100, 30) && !mask.get(10, 29)); // the line is gone on both sides
+/// ```
+pub fn cut_joining_lines(mask: &mut Mask, max_width: f64) -> usize {
+    cut_pieces(mask, max_width, Rule::Joining)
+}
+
+/// Which pieces [`cut_pieces`] removes.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Rule {
+    /// All but dead ends ([`cut_thin_lines`]).
+    Thin,
+    /// Those that join fibers at an angle ([`cut_joining_lines`]).
+    Joining,
+}
+
+fn cut_pieces(mask: &mut Mask, min_width: f64, rule: Rule) -> usize {
     // NaN, like anything under 2 px, cuts nothing.
     if min_width.is_nan() || min_width < 2.0 {
         return 0;
@@ -94,17 +142,114 @@ pub fn cut_thin_lines(mask: &mut Mask, min_width: f64) -> usize {
             // A line runs from the border to the border, or around a droplet, and where it
             // crosses a fiber each side joins the fiber and runs on; the faint tip of a thin
             // fiber, whose mask narrows under the line width, ends in the open.
-            let dead_end = joins[root] == 1 && !info.touches_border;
-            !dead_end && info.major_axis_length > longest && mean_width < min_width
+            if info.major_axis_length <= longest || mean_width >= min_width {
+                return false;
+            }
+            match rule {
+                Rule::Thin => {
+                    let dead_end = joins[root].len() == 1 && !info.touches_border;
+                    !dead_end
+                }
+                Rule::Joining => {
+                    let piece = PieceRuns {
+                        runs: &runs,
+                        roots: &roots,
+                        root,
+                    };
+                    let kinds: Vec<Join> = joins[root]
+                        .iter()
+                        .map(|&at| join_kind(mask, &thin, piece, at, min_width))
+                        .filter(|&kind| kind != Join::Knob)
+                        .collect();
+                    (kinds.len() >= 2 || (kinds.len() == 1 && info.touches_border))
+                        && kinds.contains(&Join::Crossed)
+                }
+            }
         })
         .collect();
     set_runs(mask, &runs, &roots, &is_line, false)
 }
 
-/// For each piece of `thin` (by the root run `roots` gives its runs), the number of places
-/// where it joins the rest of `mask`: 8-connected sets of its pixels next to a mask pixel that
-/// is not thin.
-fn places_joined(mask: &Mask, thin: &Mask, runs: &[Run], roots: &[usize]) -> Vec<usize> {
+/// The runs of one piece of `thin`: those whose root is `root`.
+#[derive(Clone, Copy)]
+struct PieceRuns<'a> {
+    runs: &'a [Run],
+    roots: &'a [usize],
+    root: usize,
+}
+
+/// What a piece meets where it joins the thicker mask.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Join {
+    /// A knob, too small to be a fiber: the blunt tip of a thin fiber.
+    Knob,
+    /// Thicker mask that goes on in the piece's direction: the same fiber, wider again.
+    Continued,
+    /// A fiber the piece meets at an angle, or mask with no direction.
+    Crossed,
+}
+
+/// What the piece meets where it joins the thicker mask at `at`.
+fn join_kind(mask: &Mask, thin: &Mask, piece: PieceRuns, at: [f64; 2], min_width: f64) -> Join {
+    let reach = JOIN_REACH_WIDTHS * min_width;
+    let near = |x: usize, y: usize| (x as f64 - at[0]).hypot(y as f64 - at[1]) <= reach;
+    let mut along = Moments::default();
+    for (run, &r) in piece.runs.iter().zip(piece.roots) {
+        if r != piece.root || (run.y as f64 - at[1]).abs() > reach {
+            continue;
+        }
+        for x in (run.start..run.end).filter(|&x| near(x, run.y)) {
+            along.add_run(run.y, x, x + 1);
+        }
+    }
+    let mut body = Moments::default();
+    let (x0, x1) = window(at[0], reach, mask.width);
+    let (y0, y1) = window(at[1], reach, mask.height);
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let i = y * mask.width + x;
+            if mask.data[i] && !thin.data[i] && near(x, y) {
+                body.add_run(y, x, x + 1);
+            }
+        }
+    }
+    let knob = 2.0 * std::f64::consts::PI * (0.5 * (min_width + 2.0)).powi(2);
+    if (body.pixel_count() as f64) < knob {
+        return Join::Knob;
+    }
+    let continued = match (along.principal_axis(), body.principal_axis()) {
+        (Some((a, _)), Some((b, elongation))) => {
+            elongation >= MIN_BODY_ELONGATION
+                && (a[0] * b[0] + a[1] * b[1]).abs() >= MAX_JOIN_TURN_DEG.to_radians().cos()
+        }
+        _ => false,
+    };
+    if continued {
+        Join::Continued
+    } else {
+        Join::Crossed
+    }
+}
+
+/// Distance from a join, in line widths, over which the piece's and the body's directions
+/// there are measured.
+pub const JOIN_REACH_WIDTHS: f64 = 3.0;
+/// Ratio of the body's principal second moments above which it has a direction.
+pub const MIN_BODY_ELONGATION: f64 = 2.0;
+/// Largest angle between a piece and the body it joins for the two to be one fiber.
+pub const MAX_JOIN_TURN_DEG: f64 = 30.0;
+
+/// The pixel range `[c - reach, c + reach]` clamped to `0..len`.
+fn window(c: f64, reach: f64, len: usize) -> (usize, usize) {
+    let lo = (c - reach).floor().max(0.0) as usize;
+    let hi = ((c + reach).ceil() + 1.0).clamp(0.0, len as f64) as usize;
+    (lo.min(hi), hi)
+}
+
+/// For each piece of `thin` (by the root run `roots` gives its runs), the places where it joins
+/// the rest of `mask` (8-connected sets of its pixels next to a mask pixel that is not thin), as
+/// their centroids.
+fn places_joined(mask: &Mask, thin: &Mask, runs: &[Run], roots: &[usize]) -> Vec<Vec<[f64; 2]>> {
     let (w, h) = (mask.width, mask.height);
     let mut contact = Mask::new(w, h);
     for run in runs {
@@ -124,7 +269,16 @@ fn places_joined(mask: &Mask, thin: &Mask, runs: &[Run], roots: &[usize]) -> Vec
     for (i, run) in runs.iter().enumerate().rev() {
         row_start[run.y] = i;
     }
-    let mut joins = vec![0usize; runs.len()];
+    // Centroid of each place, summed on its root run.
+    let mut sums = vec![[0.0f64; 3]; places.len()];
+    for (place, &root) in places.iter().zip(&place_roots) {
+        let n = (place.end - place.start) as f64;
+        let sum = &mut sums[root];
+        sum[0] += n * (place.start + place.end - 1) as f64 / 2.0;
+        sum[1] += n * place.y as f64;
+        sum[2] += n;
+    }
+    let mut joins = vec![Vec::new(); runs.len()];
     for (k, (place, &root)) in places.iter().zip(&place_roots).enumerate() {
         if root != k {
             continue;
@@ -135,7 +289,8 @@ fn places_joined(mask: &Mask, thin: &Mask, runs: &[Run], roots: &[usize]) -> Vec
             .take_while(|r| r.y == place.y)
             .position(|r| r.start <= place.start && place.start < r.end);
         if let Some(i) = holding {
-            joins[roots[first + i]] += 1;
+            let [x, y, n] = sums[k];
+            joins[roots[first + i]].push([x / n, y / n]);
         }
     }
     joins
@@ -434,6 +589,68 @@ pub(crate) mod tests {
         }
         let before = mask.clone();
         assert_eq!(cut_thin_lines(&mut mask, 4.0), 0);
+        assert_eq!(mask, before);
+    }
+    #[test]
+    fn cuts_a_line_as_wide_as_a_thin_fiber_that_joins_fibers_at_an_angle() {
+        // A line 4 px wide: at a 3 px line width no thin line, but at a 6 px joining width it
+        // leaves the bar square and runs to the border, or on to a second bar.
+        for second_bar in [false, true] {
+            let length = if second_bar { 60 } else { 106 };
+            let mut mask = bar_with_line(4, length, second_bar);
+            assert_eq!(cut_thin_lines(&mut mask, 3.0), 0);
+            assert!(cut_joining_lines(&mut mask, 6.0) >= 4 * (length - 2));
+            assert!(
+                !mask.get(44, 31) && mask.get(9, 31),
+                "second bar {second_bar}"
+            );
+        }
+        let mut unscaled = bar_with_line(4, 106, false);
+        assert_eq!(cut_joining_lines(&mut unscaled, 0.0), 0);
+    }
+
+    #[test]
+    fn keeps_a_joining_stretch_with_a_free_end_or_a_knob() {
+        // A thin fiber resting on the bar with its tip in the open.
+        let mut tip = bar_with_line(4, 80, false);
+        assert_eq!(cut_joining_lines(&mut tip, 6.0), 0);
+        // The same with a blunt tip a little wider than itself.
+        let mut knob = bar_with_line(4, 80, false);
+        for y in 29..36 {
+            for x in 94..101 {
+                knob.set(x, y, true);
+            }
+        }
+        let before = knob.clone();
+        assert_eq!(cut_joining_lines(&mut knob, 6.0), 0);
+        assert_eq!(knob, before);
+        // A thin fiber alone, leaving the frame.
+        let mut alone = Mask::new(120, 20);
+        for x in 30..120 {
+            for y in 8..12 {
+                alone.set(x, y, true);
+            }
+        }
+        assert_eq!(cut_joining_lines(&mut alone, 6.0), 0);
+    }
+
+    #[test]
+    fn keeps_a_fiber_that_narrows_over_a_stretch_and_widens_again() {
+        // 10 px wide, 4 px over 60 px, 10 px again: the thick parts go on in the stretch's
+        // direction at both ends.
+        let mut mask = Mask::new(140, 30);
+        for x in 5..135 {
+            let rows = if (40..100).contains(&x) {
+                13..17
+            } else {
+                10..20
+            };
+            for y in rows {
+                mask.set(x, y, true);
+            }
+        }
+        let before = mask.clone();
+        assert_eq!(cut_joining_lines(&mut mask, 6.0), 0);
         assert_eq!(mask, before);
     }
 }

@@ -39,7 +39,7 @@ use crate::detector::graph::box_blur::{box_blur, box_blur_in_place};
 use crate::detector::graph::glare::remove_glare;
 use crate::detector::graph::holes::{fill_narrow_holes, widest_hole_px};
 use crate::detector::graph::hysteresis::grow;
-use crate::detector::graph::lines::cut_thin_lines;
+use crate::detector::graph::lines::{cut_joining_lines, cut_thin_lines};
 use crate::detector::graph::lumen::fill_lumens;
 use crate::detector::graph::tight_mask::tighten;
 use crate::detector::segment::{background_corrected, Segmentation};
@@ -207,6 +207,10 @@ pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegment
         );
         fill_narrow_holes(&mut fibers, widest_hole_px(config.meters_per_pixel));
         cut_thin_lines(&mut fibers, params.line_width_px(config.meters_per_pixel));
+        cut_joining_lines(
+            &mut fibers,
+            params.joining_line_width_px(config.meters_per_pixel),
+        );
         let filled = fibers;
         let labelled = Components::label(&filled);
         (filled, labelled)
