@@ -92,16 +92,22 @@ impl Moments {
         numerator as f64 / (n * n) as f64
     }
 
-    /// MATLAB `regionprops` `MajorAxisLength`: the second central moments of
-    /// the pixel coordinates plus 1/12 (the variance of a unit square pixel)
-    /// on the diagonal, and the major axis `2 * sqrt(2) * sqrt(uxx + uyy +
-    /// sqrt((uxx - uyy)^2 + 4 uxy^2))` of the ellipse with those moments.
-    /// (MATLAB flips y, which only changes the sign of `uxy`.)
-    fn major_axis_length(&self) -> f64 {
+    /// The ellipse `regionprops` fits: the second central moments `uxx`, `uyy`, `uxy` of the
+    /// pixel coordinates, with 1/12 (the variance of a unit square pixel) added on the
+    /// diagonal, and `sqrt((uxx - uyy)^2 + 4 uxy^2)`, the spread of its eigenvalues.
+    fn ellipse(&self) -> (f64, f64, f64, f64) {
         let uxx = self.central(self.sum_xx, self.sum_x, self.sum_x) + 1.0 / 12.0;
         let uyy = self.central(self.sum_yy, self.sum_y, self.sum_y) + 1.0 / 12.0;
         let uxy = self.central(self.sum_xy, self.sum_x, self.sum_y);
         let common = ((uxx - uyy).powi(2) + 4.0 * uxy * uxy).sqrt();
+        (uxx, uyy, uxy, common)
+    }
+
+    /// MATLAB `regionprops` `MajorAxisLength`: the major axis `2 * sqrt(2) * sqrt(uxx + uyy +
+    /// sqrt((uxx - uyy)^2 + 4 uxy^2))` of the [`Self::ellipse`].
+    /// (MATLAB flips y, which only changes the sign of `uxy`.)
+    fn major_axis_length(&self) -> f64 {
+        let (uxx, uyy, _, common) = self.ellipse();
         2.0 * std::f64::consts::SQRT_2 * (uxx + uyy + common).sqrt()
     }
 
@@ -109,17 +115,22 @@ impl Moments {
         self.count
     }
 
-    /// Unit direction of the major axis of the same ellipse as [`Self::major_axis_length`], and
-    /// the ratio of its moments along and across that axis (1 for a disk, large for a line);
-    /// `None` with fewer than three pixels.
+    /// Mean pixel position `[x, y]`; `None` for no pixels.
+    pub(crate) fn centroid(&self) -> Option<[f64; 2]> {
+        (self.count > 0).then(|| {
+            let n = self.count as f64;
+            [self.sum_x as f64 / n, self.sum_y as f64 / n]
+        })
+    }
+
+    /// Unit direction of the major axis of the [`Self::ellipse`], and the ratio of its moments
+    /// along and across that axis (1 for a disk, large for a line); `None` with fewer than
+    /// three pixels.
     pub(crate) fn principal_axis(&self) -> Option<([f64; 2], f64)> {
         if self.count < 3 {
             return None;
         }
-        let uxx = self.central(self.sum_xx, self.sum_x, self.sum_x) + 1.0 / 12.0;
-        let uyy = self.central(self.sum_yy, self.sum_y, self.sum_y) + 1.0 / 12.0;
-        let uxy = self.central(self.sum_xy, self.sum_x, self.sum_y);
-        let common = ((uxx - uyy).powi(2) + 4.0 * uxy * uxy).sqrt();
+        let (uxx, uyy, uxy, common) = self.ellipse();
         let (along, across) = (uxx + uyy + common, uxx + uyy - common);
         let angle = 0.5 * (2.0 * uxy).atan2(uxx - uyy);
         Some(([angle.cos(), angle.sin()], along / across.max(1e-12)))

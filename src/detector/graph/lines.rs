@@ -132,6 +132,13 @@ fn cut_pieces(mask: &mut Mask, min_width: f64, rule: Rule) -> usize {
         }
     }
     let joins = places_joined(mask, &thin, &runs, &roots);
+    // The runs of each piece, for measuring its direction at its joins.
+    let mut piece_runs: Vec<Vec<Run>> = vec![Vec::new(); runs.len()];
+    if rule == Rule::Joining {
+        for (run, &root) in runs.iter().zip(&roots) {
+            piece_runs[root].push(*run);
+        }
+    }
     let longest = LONGEST_THIN_PIECE_WIDTHS * min_width;
     let is_line: Vec<bool> = (0..runs.len())
         .map(|root| {
@@ -151,14 +158,9 @@ fn cut_pieces(mask: &mut Mask, min_width: f64, rule: Rule) -> usize {
                     !dead_end
                 }
                 Rule::Joining => {
-                    let piece = PieceRuns {
-                        runs: &runs,
-                        roots: &roots,
-                        root,
-                    };
                     let kinds: Vec<Join> = joins[root]
                         .iter()
-                        .map(|&at| join_kind(mask, &thin, piece, at, min_width))
+                        .map(|&at| join_kind(mask, &thin, &piece_runs[root], at, min_width))
                         .filter(|&kind| kind != Join::Knob)
                         .collect();
                     (kinds.len() >= 2 || (kinds.len() == 1 && info.touches_border))
@@ -168,14 +170,6 @@ fn cut_pieces(mask: &mut Mask, min_width: f64, rule: Rule) -> usize {
         })
         .collect();
     set_runs(mask, &runs, &roots, &is_line, false)
-}
-
-/// The runs of one piece of `thin`: those whose root is `root`.
-#[derive(Clone, Copy)]
-struct PieceRuns<'a> {
-    runs: &'a [Run],
-    roots: &'a [usize],
-    root: usize,
 }
 
 /// What a piece meets where it joins the thicker mask.
@@ -189,13 +183,13 @@ enum Join {
     Crossed,
 }
 
-/// What the piece meets where it joins the thicker mask at `at`.
-fn join_kind(mask: &Mask, thin: &Mask, piece: PieceRuns, at: [f64; 2], min_width: f64) -> Join {
+/// What the piece of `thin` made of `piece` meets where it joins the thicker mask at `at`.
+fn join_kind(mask: &Mask, thin: &Mask, piece: &[Run], at: [f64; 2], min_width: f64) -> Join {
     let reach = JOIN_REACH_WIDTHS * min_width;
     let near = |x: usize, y: usize| (x as f64 - at[0]).hypot(y as f64 - at[1]) <= reach;
     let mut along = Moments::default();
-    for (run, &r) in piece.runs.iter().zip(piece.roots) {
-        if r != piece.root || (run.y as f64 - at[1]).abs() > reach {
+    for run in piece {
+        if (run.y as f64 - at[1]).abs() > reach {
             continue;
         }
         for x in (run.start..run.end).filter(|&x| near(x, run.y)) {
@@ -269,14 +263,9 @@ fn places_joined(mask: &Mask, thin: &Mask, runs: &[Run], roots: &[usize]) -> Vec
     for (i, run) in runs.iter().enumerate().rev() {
         row_start[run.y] = i;
     }
-    // Centroid of each place, summed on its root run.
-    let mut sums = vec![[0.0f64; 3]; places.len()];
+    let mut place_moments = vec![Moments::default(); places.len()];
     for (place, &root) in places.iter().zip(&place_roots) {
-        let n = (place.end - place.start) as f64;
-        let sum = &mut sums[root];
-        sum[0] += n * (place.start + place.end - 1) as f64 / 2.0;
-        sum[1] += n * place.y as f64;
-        sum[2] += n;
+        place_moments[root].add_run(place.y, place.start, place.end);
     }
     let mut joins = vec![Vec::new(); runs.len()];
     for (k, (place, &root)) in places.iter().zip(&place_roots).enumerate() {
@@ -288,9 +277,8 @@ fn places_joined(mask: &Mask, thin: &Mask, runs: &[Run], roots: &[usize]) -> Vec
             .iter()
             .take_while(|r| r.y == place.y)
             .position(|r| r.start <= place.start && place.start < r.end);
-        if let Some(i) = holding {
-            let [x, y, n] = sums[k];
-            joins[roots[first + i]].push([x / n, y / n]);
+        if let (Some(i), Some(centroid)) = (holding, place_moments[k].centroid()) {
+            joins[roots[first + i]].push(centroid);
         }
     }
     joins
