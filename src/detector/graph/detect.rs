@@ -430,6 +430,60 @@ mod tests {
     }
 
     #[test]
+    fn a_fiber_ending_on_another_ends_where_their_overlap_does() {
+        // A fiber 24 px wide (rows 130..154, transmittance 0.5) and a narrower one 16 px
+        // wide (transmittance 0.6) coming down from row 10 and ending on it at `tip`; where they
+        // overlap the light through both is the product. The thin fiber's skeleton runs on to
+        // the wide one's centreline (row 142) whatever `tip` is.
+        let image = |tip: usize| {
+            let (w, h) = (300, 200);
+            let pixels = (0..w * h)
+                .map(|i| {
+                    let (x, y) = (i % w, i / w);
+                    let wide = if (130..154).contains(&y) && (30..270).contains(&x) {
+                        0.5
+                    } else {
+                        1.0
+                    };
+                    let thin = if (142..158).contains(&x) && (10..tip).contains(&y) {
+                        0.6
+                    } else {
+                        1.0
+                    };
+                    (220.0 * wide * thin) as u8
+                })
+                .collect();
+            GrayImage::from_u8(w, h, pixels).unwrap()
+        };
+        let config = DetectorConfig {
+            method: Method::Graph,
+            ..DetectorConfig::default()
+        };
+        for tip in [134, 150] {
+            let d = detect_graph(&image(tip), &config);
+            let thin = d
+                .fibers
+                .iter()
+                .find(|f| f.endpoints_px.iter().any(|e| e[1] < 20.0))
+                .unwrap_or_else(|| panic!("{:?}", d.fibers));
+            assert!(
+                thin.flags.contains(&FiberFlag::Crossing),
+                "{:?}",
+                thin.flags
+            );
+            let resting = thin
+                .endpoints_px
+                .iter()
+                .max_by(|a, b| a[1].total_cmp(&b[1]))
+                .unwrap();
+            assert!(
+                (resting[1] - (tip as f64 - 0.5)).abs() < 1.5 && (resting[0] - 149.5).abs() < 1.5,
+                "tip {tip}: {resting:?}"
+            );
+        }
+    }
+
+    #[test]
     fn bridging_a_cracked_ring_does_not_fill_the_background_it_closes() {
         // At 1 µm/px a fiber curled into a ring 15 px wide and 120 px across, cracked in two
         // places: bridging the cracks closes the ring, and the disk of background inside it,

@@ -51,7 +51,7 @@ pub struct GreyLevels<'a> {
 impl GreyLevels<'_> {
     /// Unit intensity of the image interpolated bilinearly at `(x, y)` (pixel centres at
     /// integers), or `None` outside the image.
-    fn intensity(&self, x: f64, y: f64) -> Option<f64> {
+    pub(crate) fn intensity(&self, x: f64, y: f64) -> Option<f64> {
         let (w, h) = (self.image.width(), self.image.height());
         if !(x >= 0.0 && y >= 0.0 && x <= (w - 1) as f64 && y <= (h - 1) as f64) {
             return None;

@@ -15,6 +15,7 @@ pub mod hysteresis;
 pub mod lines;
 pub mod lumen;
 pub mod measure;
+pub mod overlap_tip;
 pub mod prune;
 pub mod segment;
 pub mod skeleton_graph;
@@ -451,6 +452,42 @@ fn fibril_free_range(
     }
 }
 
+/// Where a strand ending at a junction rests on the other fiber ([`overlap_tip`]), in the
+/// crop's coordinates; `inward` runs from the junction inwards, `widths` are the mask widths
+/// along it.
+#[allow(clippy::too_many_arguments)]
+fn resting_tip(
+    grey: &GreyLevels,
+    inward: &[[usize; 2]],
+    widths: &[f64],
+    comp: &Mask,
+    distance: &DistanceMap,
+    offset: [f64; 2],
+    strand_width: f64,
+    fit: f64,
+) -> Option<[f64; 2]> {
+    let shift = |p: [usize; 2]| [p[0] as f64 + offset[0], p[1] as f64 + offset[1]];
+    let in_image: Vec<[f64; 2]> = inward.iter().map(|&p| shift(p)).collect();
+    let leaves = overlap_tip::leaves_band(widths, strand_width)?;
+    // The skeleton bends towards the junction while it crosses the other fiber's edge; the
+    // strand's axis is taken a width further in.
+    let leaves = (leaves + strand_width.ceil() as usize).min(inward.len().saturating_sub(1));
+    let tangent = tip::end_tangent(&inward[leaves..], fit)?;
+    let junction = *inward.first()?;
+    let start = in_image[leaves];
+    let to_junction = (shift(junction)[0] - start[0]).hypot(shift(junction)[1] - start[1]);
+    let max_px = to_junction + 2.0 * distance.width_at(junction[0], junction[1]);
+    let end = overlap_tip::JunctionEnd {
+        inward: &in_image,
+        mask_widths: widths,
+        strand_width,
+        tangent,
+    };
+    let in_mask = |x: f64, y: f64| tip::bilinear(comp, x - offset[0], y - offset[1]) >= 0.5;
+    let found = overlap_tip::overlap_tip(grey, &end, leaves, &in_mask, max_px)?;
+    Some([found[0] - offset[0], found[1] - offset[1]])
+}
+
 /// The longest cut face, in fiber widths, a border end is moved to the middle of: a fiber
 /// crossing the border at under 15 degrees, whose face runs along the border for more than about
 /// four widths, lies along the border rather than leaving through it.
@@ -512,7 +549,7 @@ fn describe(
         } else {
             *pixels.last().unwrap_or(&pixels[0])
         };
-        if trace.closed || trace.ends_at_junction[k] {
+        if trace.closed {
             return as_f64(end);
         }
         let inward: Vec<[usize; 2]> = if from_start {
@@ -520,6 +557,27 @@ fn describe(
         } else {
             pixels.iter().rev().copied().collect()
         };
+        if trace.ends_at_junction[k] {
+            return grey
+                .and_then(|grey| {
+                    let inward_widths: Vec<f64> = if from_start {
+                        widths.to_vec()
+                    } else {
+                        widths.iter().rev().copied().collect()
+                    };
+                    resting_tip(
+                        grey,
+                        &inward,
+                        &inward_widths,
+                        comp,
+                        distance,
+                        offset,
+                        width,
+                        fit,
+                    )
+                })
+                .unwrap_or(as_f64(end));
+        }
         let at_mask_edge = tip::extend_tip(comp, &in_view, &inward, fit, reach, width);
         let at_edge = shift(at_mask_edge.tip);
         let found = match grey {
