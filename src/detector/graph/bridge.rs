@@ -229,7 +229,13 @@ fn skeleton_ends(mask: &Mask, skeleton: &Mask, labels: &[u32]) -> Vec<End> {
             continue;
         }
         let outward = [d[0] / len, d[1] / len];
-        let width = width_across(mask, current, outward);
+        // Across the centreline, a spur standing off a fiber's side would measure the fiber's
+        // length; the narrowest chord through the pixel cannot exceed the object's width there
+        // by more than the eighth of a turn between the chords allows.
+        let width = CHORDS
+            .iter()
+            .map(|&direction| width_across(mask, current, direction))
+            .fold(width_across(mask, current, outward), f64::min);
         ends.push(End {
             at: [x as f64, y as f64],
             outward,
@@ -239,6 +245,20 @@ fn skeleton_ends(mask: &Mask, skeleton: &Mask, labels: &[u32]) -> Vec<End> {
     }
     ends
 }
+
+/// Directions of the chords through a skeleton end's inner pixel, an eighth of a turn apart.
+const CHORDS: [[f64; 2]; 4] = [
+    [1.0, 0.0],
+    [
+        std::f64::consts::FRAC_1_SQRT_2,
+        std::f64::consts::FRAC_1_SQRT_2,
+    ],
+    [0.0, 1.0],
+    [
+        -std::f64::consts::FRAC_1_SQRT_2,
+        std::f64::consts::FRAC_1_SQRT_2,
+    ],
+];
 
 /// Pixels of `mask` on the line through `at` across `direction`, counted outwards both ways.
 fn width_across(mask: &Mask, at: [usize; 2], direction: [f64; 2]) -> f64 {
@@ -407,6 +427,20 @@ mod tests {
         }
         assert_eq!(Components::label(&mask).info.len(), 2);
         assert_eq!(bridged(mask), (1, 1));
+    }
+
+    #[test]
+    fn spurs_facing_each_other_off_two_fibers_are_not_bridged() {
+        // Two long bars 5 px wide, each with a short spur standing off its side towards the
+        // other, 14 px apart: across the centreline, each spur's inner end measures its bar's
+        // length, which made any gap look like a crack.
+        let mask = bars(&[
+            (5..95, 2..7),
+            (49..52, 7..12),
+            (49..52, 25..30),
+            (5..95, 30..35),
+        ]);
+        assert_eq!(bridged(mask), (0, 2));
     }
 
     #[test]
