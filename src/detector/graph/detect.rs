@@ -335,36 +335,45 @@ mod tests {
         assert_eq!(detect_graph(&image, &at(Some(1e-6))).fibers.len(), 0);
     }
 
+    /// A 300 x 200 image, level 60 where `dark(x, y)` and 220 elsewhere.
+    fn dark_lines_on_light(dark: impl Fn(usize, usize) -> bool) -> GrayImage {
+        let (w, h) = (300, 200);
+        let pixels = (0..w * h)
+            .map(|i| if dark(i % w, i / w) { 60 } else { 220 })
+            .collect();
+        GrayImage::from_u8(w, h, pixels).unwrap()
+    }
+
+    /// The graph method with `graph` at 2 µm/px.
+    fn at_two_micrometres(graph: crate::detector::GraphParams) -> DetectorConfig {
+        DetectorConfig {
+            method: Method::Graph,
+            meters_per_pixel: Some(2e-6),
+            graph,
+            ..DetectorConfig::default()
+        }
+    }
+
     #[test]
     fn meniscus_lines_across_a_fiber_neither_tangle_it_nor_count_as_fibers() {
         // At 2 µm/px: a fiber 12 px wide (24 µm) from x = 40 to x = 260, crossed by a meniscus
         // line 2 px wide (4 µm) from the top edge to the bottom edge and by a droplet's rim as
         // thin, 120 px across. The lines would make one tangle of the fiber, and the
         // background inside the rim would be filled into a blob.
-        let (w, h) = (300, 200);
-        let mut pixels = vec![220u8; w * h];
-        for y in 0..h {
-            for x in 0..w {
-                let fiber = (94..106).contains(&y) && (40..260).contains(&x);
-                let line = (60 + y / 4..62 + y / 4).contains(&x);
-                let r = (x as f64 - 170.0).hypot(y as f64 - 100.0);
-                let rim = (59.0..61.0).contains(&r);
-                if fiber || line || rim {
-                    pixels[y * w + x] = 60;
-                }
-            }
-        }
-        let image = GrayImage::from_u8(w, h, pixels).unwrap();
+        let image = dark_lines_on_light(|x, y| {
+            let fiber = (94..106).contains(&y) && (40..260).contains(&x);
+            let line = (60 + y / 4..62 + y / 4).contains(&x);
+            let r = (x as f64 - 170.0).hypot(y as f64 - 100.0);
+            let rim = (59.0..61.0).contains(&r);
+            fiber || line || rim
+        });
         use crate::detector::GraphParams;
-        let at = |line_width_um, joining_line_width_um| DetectorConfig {
-            method: Method::Graph,
-            meters_per_pixel: Some(2e-6),
-            graph: GraphParams {
+        let at = |line_width_um, joining_line_width_um| {
+            at_two_micrometres(GraphParams {
                 line_width_um,
                 joining_line_width_um,
                 ..Default::default()
-            },
-            ..DetectorConfig::default()
+            })
         };
         let defaults = GraphParams::default();
         let d = detect_graph(
@@ -394,26 +403,16 @@ mod tests {
         // At 2 µm/px: a fiber 14 px wide (28 µm) crossed at 76 degrees by a line 5 px wide
         // (10 µm) from the top edge to the bottom edge: wider than the 7 µm line width, under
         // the 12 µm joining width.
-        let (w, h) = (300, 200);
-        let mut pixels = vec![220u8; w * h];
-        for y in 0..h {
-            for x in 0..w {
-                let fiber = (93..107).contains(&y) && (40..260).contains(&x);
-                let line = (100 + y / 4..105 + y / 4).contains(&x);
-                if fiber || line {
-                    pixels[y * w + x] = 60;
-                }
-            }
-        }
-        let image = GrayImage::from_u8(w, h, pixels).unwrap();
-        let at = |joining_line_width_um| DetectorConfig {
-            method: Method::Graph,
-            meters_per_pixel: Some(2e-6),
-            graph: crate::detector::GraphParams {
+        let image = dark_lines_on_light(|x, y| {
+            let fiber = (93..107).contains(&y) && (40..260).contains(&x);
+            let line = (100 + y / 4..105 + y / 4).contains(&x);
+            fiber || line
+        });
+        let at = |joining_line_width_um| {
+            at_two_micrometres(crate::detector::GraphParams {
                 joining_line_width_um,
                 ..Default::default()
-            },
-            ..DetectorConfig::default()
+            })
         };
         // One fiber, not entangled, with both its ends.
         let clean = |d: &Detection| {

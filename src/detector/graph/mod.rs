@@ -473,10 +473,8 @@ fn resting_tip(
     // strand's axis is taken a width further in.
     let leaves = (leaves + strand_width.ceil() as usize).min(inward.len().saturating_sub(1));
     let tangent = tip::end_tangent(&inward[leaves..], fit)?;
-    let junction = *inward.first()?;
-    let start = in_image[leaves];
-    let to_junction = (shift(junction)[0] - start[0]).hypot(shift(junction)[1] - start[1]);
-    let max_px = to_junction + 2.0 * distance.width_at(junction[0], junction[1]);
+    let ([jx, jy], [ix, iy], start) = (inward[0], in_image[0], in_image[leaves]);
+    let max_px = (ix - start[0]).hypot(iy - start[1]) + 2.0 * distance.width_at(jx, jy);
     let end = overlap_tip::JunctionEnd {
         inward: &in_image,
         mask_widths: widths,
