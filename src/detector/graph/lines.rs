@@ -132,9 +132,11 @@ fn cut_pieces(mask: &mut Mask, min_width: f64, rule: Rule) -> usize {
         }
     }
     let joins = places_joined(mask, &thin, &runs, &roots);
-    // The runs of each piece, for measuring its direction at its joins.
-    let mut piece_runs: Vec<Vec<Run>> = vec![Vec::new(); runs.len()];
+    // The runs of each piece, for measuring its direction at its joins; only that rule reads
+    // them.
+    let mut piece_runs: Vec<Vec<Run>> = Vec::new();
     if rule == Rule::Joining {
+        piece_runs = vec![Vec::new(); runs.len()];
         for (run, &root) in runs.iter().zip(&roots) {
             piece_runs[root].push(*run);
         }
