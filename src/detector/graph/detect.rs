@@ -220,15 +220,20 @@ fn longest_possible_centreline(info: &crate::detector::components::ComponentInfo
 }
 
 /// Whether a found object is long and slender enough to be a fiber rather than a fine, a piece
-/// of trash or a dust blob, and wide enough not to be a line (a meniscus edge, a scratch). An
-/// entangled component is kept whatever its shape when it is long enough (a tangle is not
-/// slender): it must be reported so that nobody grasps it blindly.
+/// of trash or a dust blob, wide enough not to be a line (a meniscus edge, a scratch), and open.
+/// A fiber is a strand with two ends; a closed ring whose skeleton has no end at all is the rim
+/// of a droplet or a bubble (and were it a fiber curled until its tips fused, it would offer no
+/// end to grasp). An entangled component is kept whatever its shape when it is long enough (a
+/// tangle is not slender): it must be reported so that nobody grasps it blindly.
 fn is_fiber_sized(
     fiber: &super::GraphFiber,
     min_length_px: f64,
     min_width_px: f64,
     params: &crate::detector::GraphParams,
 ) -> bool {
+    if fiber.closed {
+        return false;
+    }
     let m = &fiber.measurements;
     let long_enough = m.contour_length_px >= min_length_px;
     if fiber.flags.contains(&FiberFlag::Entangled) {
@@ -483,18 +488,20 @@ mod tests {
     }
 
     #[test]
-    fn bridging_a_cracked_ring_does_not_fill_the_background_it_closes() {
-        // At 1 µm/px a fiber curled into a ring 15 px wide and 120 px across, cracked in two
-        // places: bridging the cracks closes the ring, and the disk of background inside it,
-        // over 100 µm across, is wider than any fiber could hold.
-        let (w, h) = (200, 200);
+    fn bridging_a_cracked_loop_does_not_fill_the_background_it_closes() {
+        // At 1 µm/px a fiber 15 px wide curled into a loop 120 px across, its tip fused to its
+        // body and its other end running 90 px down, the loop cracked in two places: bridging
+        // the cracks closes the loop, and the disk of background inside it, over 100 µm
+        // across, is wider than any fiber could hold.
+        let (w, h) = (200, 260);
         let mut pixels = vec![220u8; w * h];
         for y in 0..h {
             for x in 0..w {
                 let (dx, dy) = (x as f64 - 100.0, y as f64 - 100.0);
-                let on_ring = (dx.hypot(dy) - 60.0).abs() <= 7.0;
+                let on_loop = (dx.hypot(dy) - 60.0).abs() <= 7.0;
                 let cracked = dy.abs() < 1.0;
-                if on_ring && !cracked {
+                let on_tail = dx.abs() <= 7.0 && (160..250).contains(&y);
+                if (on_loop && !cracked) || on_tail {
                     pixels[y * w + x] = 50;
                 }
             }
@@ -517,10 +524,27 @@ mod tests {
             .expect("graph measurements");
         assert!(
             d.fibers[0].pixel_count < 8000,
-            "a ring, not a disk: {}",
+            "a loop, not a disk: {}",
             d.fibers[0].pixel_count
         );
         assert!(m.mean_width_px < 20.0, "{}", m.mean_width_px);
+    }
+
+    #[test]
+    fn a_closed_ring_is_not_reported_as_a_fiber() {
+        // A droplet's rim, 8 px wide and 100 px across, at 2 µm/px: it has no end, so it is
+        // not a fiber; the same ring opened by a gap is one.
+        let rim = |gap: f64| {
+            move |x: usize, y: usize| {
+                let (dx, dy) = (x as f64 - 100.0, y as f64 - 100.0);
+                (dx.hypot(dy) - 50.0).abs() <= 4.0 && !(dy.abs() < gap && dx > 0.0)
+            }
+        };
+        let config = at_two_micrometres(Default::default());
+        let closed = detect_graph(&dark_lines_on_light(rim(0.0)), &config);
+        assert!(closed.fibers.is_empty(), "{:?}", closed.fibers);
+        let open = detect_graph(&dark_lines_on_light(rim(15.0)), &config);
+        assert_eq!(open.fibers.len(), 1, "{:?}", open.fibers);
     }
 
     #[test]

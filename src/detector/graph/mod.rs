@@ -49,6 +49,9 @@ pub struct GraphFiber {
     pub measurements: FiberMeasurements,
     /// Skeleton end points of the component before pruning (image pixels), the candidates.
     pub candidates_px: Vec<[usize; 2]>,
+    /// The centreline is a closed ring: the pruned skeleton has no end point, and both
+    /// `ends_px` are the same pixel of it.
+    pub closed: bool,
 }
 
 impl GraphFiber {
@@ -660,6 +663,7 @@ fn describe(
         grasp_points,
         measurements,
         candidates_px: Vec::new(),
+        closed: trace.closed,
     }
 }
 

@@ -262,6 +262,7 @@ fn ring_is_closed_and_flagged() {
         fibers[0].flags
     );
     assert!(!fibers[0].flags.contains(&FiberFlag::Entangled));
+    assert!(fibers[0].closed);
     let contour = fibers[0].measurements.contour_length_px;
     assert!(
         (contour - 2.0 * PI * 30.0).abs() < 0.03 * 2.0 * PI * 30.0,
