@@ -82,8 +82,8 @@ pub struct GraphParams {
     /// widths long (shorter ones are tails). Default `2.5`.
     pub strand_min_widths: f64,
     /// An end branch whose mean width is under this fraction of the component's median width is
-    /// a fibril, not a fiber: it is pruned when shorter than `fibril_max_widths` widths, and
-    /// never counts as a strand of an entanglement. Default `0.6`.
+    /// a fibril, not a fiber, when shorter than `fibril_max_widths` widths: it is pruned, and
+    /// does not count as a strand of an entanglement. Default `0.6`.
     pub fibril_width_ratio: f64,
     /// Fibril end branches (see `fibril_width_ratio`) shorter than this many fiber widths are
     /// pruned; longer thin branches are kept as thin fibers. Default `8` (fibril bundles out of a

@@ -168,8 +168,8 @@ impl Clusters {
 }
 
 /// Whether branch `b` can be part of a fiber: anything but an end branch shorter than
-/// `strand_min_widths` widths at its junction or thinner than `fibril_width_ratio` of the
-/// component's median width.
+/// `strand_min_widths` widths at its junction, or thinner than `fibril_width_ratio` of the
+/// component's median width and shorter than `fibril_max_widths` of it (a fibril).
 fn is_strand(
     graph: &SkeletonGraph,
     b: usize,
@@ -191,8 +191,11 @@ fn is_strand(
         .map(|p| distance.width_at(p[0], p[1]))
         .sum::<f64>()
         / branch.path.len() as f64;
-    branch.length >= params.strand_min_widths * junction_width
-        && mean_width >= params.fibril_width_ratio * median_width
+    // A thin end branch longer than fibrils grow is a thin fiber's arm; the pruning keeps it
+    // for the same reason.
+    let thin = mean_width < params.fibril_width_ratio * median_width;
+    let fibril_long = branch.length >= params.fibril_max_widths * median_width;
+    branch.length >= params.strand_min_widths * junction_width && (!thin || fibril_long)
 }
 
 /// One end of a branch at a junction: the branch, and whether it is the branch's start.
@@ -477,6 +480,31 @@ mod tests {
         segment(&mut f, &mut s, [50.0, 100.0], [50.0, 86.0], 1.0);
         let (e, _) = judge(&f, &s);
         assert!(!e.entangled(), "fibril: {e:?}");
+    }
+
+    #[test]
+    fn a_thin_fiber_crossing_a_thick_one_is_two_fibers() {
+        // A fiber 11 px wide and 300 px long, crossed by one 5 px wide (under 0.6 of it) whose
+        // arms are each longer than fibrils grow (8 widths of the thick fiber).
+        let (mut f, mut s) = (Mask::new(320, 240), Mask::new(320, 240));
+        segment(&mut f, &mut s, [10.0, 120.0], [310.0, 120.0], 5.0);
+        segment(&mut f, &mut s, [160.0, 10.0], [170.0, 230.0], 2.0);
+        let (e, g) = judge(&f, &s);
+        assert!(e.entangled(), "{e:?}");
+        let strands = e.strands.expect("resolved");
+        assert_eq!(strands.len(), 2, "{strands:?}");
+        let spans: Vec<[usize; 2]> = strands
+            .iter()
+            .map(|st| {
+                let (a, b) = (
+                    g.nodes[st.start_node].pixels[0],
+                    g.nodes[st.end_node].pixels[0],
+                );
+                [a[0].abs_diff(b[0]), a[1].abs_diff(b[1])]
+            })
+            .collect();
+        assert!(spans.iter().any(|d| d[0] > 280), "{spans:?}");
+        assert!(spans.iter().any(|d| d[1] > 200), "{spans:?}");
     }
 
     #[test]
