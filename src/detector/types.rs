@@ -18,7 +18,8 @@ pub enum FiberFlag {
     /// The component touches the image border: an end may be cut off.
     TouchesBorder,
     /// The skeleton has fewer than two endpoints (a loop, or a single pixel);
-    /// `endpoints_px` holds what there is.
+    /// `endpoints_px` holds what there is. The graph method reports no ring without any end
+    /// (a droplet's rim), only loops with a tail.
     SingleEndpoint,
     /// The component holds several fibers (crossing, touching or entangled): its ends must not
     /// be grasped blindly. Graph method only.
