@@ -82,12 +82,13 @@ pub struct GraphParams {
     /// widths long (shorter ones are tails). Default `2.5`.
     pub strand_min_widths: f64,
     /// An end branch whose mean width is under this fraction of the component's median width is
-    /// a fibril, not a fiber, when shorter than `fibril_max_widths` widths: it is pruned, and
+    /// a fibril, not a fiber, when shorter than `fibril_max_widths` widths and than the shortest
+    /// fiber (`min_fiber_length_um` at the scale, else `min_fiber_length_px`): it is pruned, and
     /// does not count as a strand of an entanglement. Default `0.6`.
     pub fibril_width_ratio: f64,
-    /// Fibril end branches (see `fibril_width_ratio`) shorter than this many fiber widths are
-    /// pruned; longer thin branches are kept as thin fibers. Default `8` (fibril bundles out of a
-    /// tip reach a few widths).
+    /// Fibril end branches (see `fibril_width_ratio`) shorter than this many fiber widths (and
+    /// than the shortest fiber) are pruned; longer thin branches are kept as thin fibers.
+    /// Default `8` (fibril bundles out of a tip reach a few widths).
     pub fibril_max_widths: f64,
     /// Junctions joined by a branch shorter than this many junction widths are one crossing
     /// (thinning splits an X into two junctions a bridge apart). Default `2.0`.
@@ -261,6 +262,8 @@ impl GraphParams {
     /// assert_eq!(p.in_pixels(None).grasp_offset_px, p.grasp_offset_px);
     /// // Not set in micrometers: the pixel setting stays.
     /// assert_eq!(p.in_pixels(Some(2.5e-6)).clearance_radius_px, p.clearance_radius_px);
+    /// // The shortest fiber, 200 µm by default, is as `shortest_fiber_px` gives it.
+    /// assert_eq!(p.in_pixels(Some(2e-6)).min_fiber_length_px, 100.0);
     /// ```
     pub fn in_pixels(&self, meters_per_pixel: Option<f64>) -> GraphParams {
         let mut out = self.clone();
@@ -276,6 +279,8 @@ impl GraphParams {
             out.clearance_radius_px = px(self.clearance_radius_um, self.clearance_radius_px);
             out.min_graspable_length_px =
                 px(self.min_graspable_length_um, self.min_graspable_length_px);
+            // The shortest fiber also bounds how long a fibril can be (see `fibril_width_ratio`).
+            out.min_fiber_length_px = self.shortest_fiber_px(meters_per_pixel);
         }
         out
     }

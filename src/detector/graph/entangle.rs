@@ -169,7 +169,8 @@ impl Clusters {
 
 /// Whether branch `b` can be part of a fiber: anything but an end branch shorter than
 /// `strand_min_widths` widths at its junction, or thinner than `fibril_width_ratio` of the
-/// component's median width and shorter than `fibril_max_widths` of it (a fibril).
+/// component's median width and shorter both than `fibril_max_widths` of it and than the shortest
+/// fiber (a fibril).
 fn is_strand(
     graph: &SkeletonGraph,
     b: usize,
@@ -191,10 +192,11 @@ fn is_strand(
         .map(|p| distance.width_at(p[0], p[1]))
         .sum::<f64>()
         / branch.path.len() as f64;
-    // A thin end branch longer than fibrils grow is a thin fiber's arm; the pruning keeps it
-    // for the same reason.
+    // A thin end branch longer than fibrils grow, or as long as the shortest fiber, is a thin
+    // fiber's arm; the pruning keeps it for the same reasons.
     let thin = mean_width < params.fibril_width_ratio * median_width;
-    let fibril_long = branch.length >= params.fibril_max_widths * median_width;
+    let fibril_long = branch.length >= params.fibril_max_widths * median_width
+        || (params.min_fiber_length_px > 0.0 && branch.length >= params.min_fiber_length_px);
     branch.length >= params.strand_min_widths * junction_width && (!thin || fibril_long)
 }
 
@@ -415,11 +417,18 @@ mod tests {
     /// dropping the staircase corners the graph would otherwise see (the graph ignores them
     /// anyway), and returns the assessment of the pruned graph.
     fn judge(fiber: &Mask, skeleton: &Mask) -> (Entanglement, SkeletonGraph) {
-        let params = GraphParams::default();
+        judge_with(fiber, skeleton, &GraphParams::default())
+    }
+
+    fn judge_with(
+        fiber: &Mask,
+        skeleton: &Mask,
+        params: &GraphParams,
+    ) -> (Entanglement, SkeletonGraph) {
         let d = euclidean_distance(fiber);
         let pruned = prune_spurs(skeleton, &d, params.spur_factor);
         (
-            assess(&pruned.graph, &d, fiber.count(), &params),
+            assess(&pruned.graph, &d, fiber.count(), params),
             pruned.graph,
         )
     }
@@ -505,6 +514,18 @@ mod tests {
             .collect();
         assert!(spans.iter().any(|d| d[0] > 280), "{spans:?}");
         assert!(spans.iter().any(|d| d[1] > 200), "{spans:?}");
+
+        // Arms of about 110 px under fibril_max_widths of 20 (220 px): they are strands only
+        // because they are as long as the shortest fiber.
+        let fibrils_to_20_widths = |min_fiber_length_px| GraphParams {
+            fibril_max_widths: 20.0,
+            min_fiber_length_px,
+            ..GraphParams::default()
+        };
+        let (e, _) = judge_with(&f, &s, &fibrils_to_20_widths(40.0));
+        assert_eq!(e.strands.map(|st| st.len()), Some(2));
+        let (e, _) = judge_with(&f, &s, &fibrils_to_20_widths(0.0));
+        assert!(!e.entangled(), "{e:?}");
     }
 
     #[test]

@@ -184,8 +184,9 @@ fn tip_fork_tails(
 /// stub and the tail. The spur rule would take the stub (it is shorter than a width) and keep the
 /// tail, which then passes for the fiber's end. A tail is recognised by its width instead: past
 /// the junction's own radius, its median width is under `fibril_width_ratio` of the component's
-/// median width. Only branches shorter than `fibril_max_widths` fiber widths are judged, so a long
-/// thin fiber crossing a thick one keeps its arms.
+/// median width. Only branches shorter than `fibril_max_widths` fiber widths and than the shortest
+/// fiber (`min_fiber_length_px`) are judged, so a long thin fiber crossing a thick one keeps its
+/// arms.
 fn fibril_tails(graph: &SkeletonGraph, distance: &DistanceMap, params: &GraphParams) -> Vec<usize> {
     let mut all_widths: Vec<f64> = graph
         .branches
@@ -209,7 +210,11 @@ fn fibril_tails(graph: &SkeletonGraph, distance: &DistanceMap, params: &GraphPar
         };
         // Tips taper, so the junction next to one is narrower than the fiber: the length limit
         // is in widths of the fiber.
-        if branch.length >= params.fibril_max_widths * component_width {
+        // Nor is a branch as long as the shortest fiber (ISO 16065-2's 0.2 mm at the scale): a
+        // thin fiber touching a wide one is shorter than eight of the wide one's widths.
+        if branch.length >= params.fibril_max_widths * component_width
+            || (params.min_fiber_length_px > 0.0 && branch.length >= params.min_fiber_length_px)
+        {
             continue;
         }
         let jw = junction_width(graph, junction, distance);
@@ -397,6 +402,36 @@ mod tests {
         assert!(pruned.skeleton.get(66, 20), "the stub stays");
         assert_eq!(pruned.graph.branches.len(), 1);
     }
+    #[test]
+    fn a_thin_branch_as_long_as_the_shortest_fiber_is_not_a_fibril() {
+        // A branch 2 px wide and 25 px long leaving the side of a body 9 px wide. Shorter than
+        // the shortest fiber (40 px by default) it is a fibril; when fibers as short as 20 px
+        // count, it is a thin fiber touching the body, and stays.
+        let mut fiber = Mask::new(100, 60);
+        let mut skeleton = Mask::new(100, 60);
+        for x in 5..=95 {
+            skeleton.set(x, 20, true);
+            for y in 16..=24 {
+                fiber.set(x, y, true);
+            }
+        }
+        for k in 1..=18 {
+            skeleton.set(50 + k, 20 + k, true);
+            for dy in 0..2 {
+                fiber.set(50 + k, 20 + k + dy, true);
+            }
+        }
+        let d = euclidean_distance(&fiber);
+        let params = GraphParams {
+            min_fiber_length_px: 20.0,
+            ..GraphParams::default()
+        };
+        assert!(prune(&skeleton, &d, &params).skeleton.get(68, 38));
+        assert!(!prune(&skeleton, &d, &GraphParams::default())
+            .skeleton
+            .get(68, 38));
+    }
+
     #[test]
     fn a_straight_fibril_does_not_take_the_place_of_a_bent_tip() {
         // Body 9 px wide along y = 20 to x = 60; its tip bends 35 degrees down for 8 px, and a
