@@ -376,24 +376,31 @@ mod tests {
         assert_eq!(pruned.graph.branches[0].path.last(), Some(&[32, 10]));
     }
 
-    #[test]
-    fn tail_longer_than_the_stub_at_a_tip_is_the_one_that_goes() {
-        // Body along y = 20 to x = 60, its stub on to x = 66 (6 px), and a tail of 18 px
-        // leaving the junction at 45 degrees: the spur rule alone would keep the tail.
+    /// A body 9 px wide along y = 20 from x = 5 to `body_to`, and a tail 2 px wide leaving it
+    /// at `tail_from` at 45 degrees downwards for 18 px; the mask and its centreline.
+    fn body_with_tail(body_to: usize, tail_from: usize) -> (Mask, Mask) {
         let mut fiber = Mask::new(100, 60);
         let mut skeleton = Mask::new(100, 60);
-        for x in 5..=66 {
+        for x in 5..=body_to {
             skeleton.set(x, 20, true);
             for y in 16..=24 {
                 fiber.set(x, y, true);
             }
         }
         for k in 1..=18 {
-            skeleton.set(60 + k, 20 + k, true);
+            skeleton.set(tail_from + k, 20 + k, true);
             for dy in 0..2 {
-                fiber.set(60 + k, 20 + k + dy, true);
+                fiber.set(tail_from + k, 20 + k + dy, true);
             }
         }
+        (fiber, skeleton)
+    }
+
+    #[test]
+    fn tail_longer_than_the_stub_at_a_tip_is_the_one_that_goes() {
+        // Body along y = 20 to x = 60, its stub on to x = 66 (6 px), and a tail of 18 px
+        // leaving the junction at 45 degrees: the spur rule alone would keep the tail.
+        let (fiber, skeleton) = body_with_tail(66, 60);
         let d = euclidean_distance(&fiber);
         let spurs_only = prune_spurs(&skeleton, &d, 1.5);
         assert!(spurs_only.skeleton.get(78, 38) && !spurs_only.skeleton.get(66, 20));
@@ -402,25 +409,13 @@ mod tests {
         assert!(pruned.skeleton.get(66, 20), "the stub stays");
         assert_eq!(pruned.graph.branches.len(), 1);
     }
+
     #[test]
     fn a_thin_branch_as_long_as_the_shortest_fiber_is_not_a_fibril() {
-        // A branch 2 px wide and 25 px long leaving the side of a body 9 px wide. Shorter than
+        // A tail 2 px wide and 25 px long leaving the side of a body 9 px wide. Shorter than
         // the shortest fiber (40 px by default) it is a fibril; when fibers as short as 20 px
         // count, it is a thin fiber touching the body, and stays.
-        let mut fiber = Mask::new(100, 60);
-        let mut skeleton = Mask::new(100, 60);
-        for x in 5..=95 {
-            skeleton.set(x, 20, true);
-            for y in 16..=24 {
-                fiber.set(x, y, true);
-            }
-        }
-        for k in 1..=18 {
-            skeleton.set(50 + k, 20 + k, true);
-            for dy in 0..2 {
-                fiber.set(50 + k, 20 + k + dy, true);
-            }
-        }
+        let (fiber, skeleton) = body_with_tail(95, 50);
         let d = euclidean_distance(&fiber);
         let params = GraphParams {
             min_fiber_length_px: 20.0,
