@@ -192,12 +192,10 @@ fn is_strand(
         .map(|p| distance.width_at(p[0], p[1]))
         .sum::<f64>()
         / branch.path.len() as f64;
-    // A thin end branch longer than fibrils grow, or as long as the shortest fiber, is a thin
-    // fiber's arm; the pruning keeps it for the same reasons.
+    // A thin end branch too long for a fibril is a thin fiber's arm, as the pruning judges it.
     let thin = mean_width < params.fibril_width_ratio * median_width;
-    let fibril_long = branch.length >= params.fibril_max_widths * median_width
-        || (params.min_fiber_length_px > 0.0 && branch.length >= params.min_fiber_length_px);
-    branch.length >= params.strand_min_widths * junction_width && (!thin || fibril_long)
+    branch.length >= params.strand_min_widths * junction_width
+        && (!thin || super::prune::outgrows_fibrils(branch.length, median_width, params))
 }
 
 /// One end of a branch at a junction: the branch, and whether it is the branch's start.

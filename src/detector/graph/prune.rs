@@ -210,11 +210,7 @@ fn fibril_tails(graph: &SkeletonGraph, distance: &DistanceMap, params: &GraphPar
         };
         // Tips taper, so the junction next to one is narrower than the fiber: the length limit
         // is in widths of the fiber.
-        // Nor is a branch as long as the shortest fiber (ISO 16065-2's 0.2 mm at the scale): a
-        // thin fiber touching a wide one is shorter than eight of the wide one's widths.
-        if branch.length >= params.fibril_max_widths * component_width
-            || (params.min_fiber_length_px > 0.0 && branch.length >= params.min_fiber_length_px)
-        {
+        if outgrows_fibrils(branch.length, component_width, params) {
             continue;
         }
         let jw = junction_width(graph, junction, distance);
@@ -234,6 +230,15 @@ fn fibril_tails(graph: &SkeletonGraph, distance: &DistanceMap, params: &GraphPar
         }
     }
     tails
+}
+
+/// Whether a thin end branch `length` px long is too long to be a fibril of a fiber
+/// `fiber_width` px wide, and is a thin fiber's arm: longer than `fibril_max_widths` of the
+/// fiber's widths, or as long as the shortest fiber (ISO 16065-2's 0.2 mm at the scale; a thin
+/// fiber touching a wide one can be shorter than eight of the wide one's widths).
+pub(super) fn outgrows_fibrils(length: f64, fiber_width: f64, params: &GraphParams) -> bool {
+    length >= params.fibril_max_widths * fiber_width
+        || (params.min_fiber_length_px > 0.0 && length >= params.min_fiber_length_px)
 }
 
 /// Clears the pixels of `branches`, except junction pixels.
