@@ -387,7 +387,9 @@ impl FibrilWidths {
 /// Indices of the first and last centreline pixel once a fibril tail the centreline runs out
 /// along is taken off each free end: the pixels before the first [`BODY_RUN`] pixels in a row
 /// at least `rule.body` wide, when their median width is at most `rule.fibril`, or at most
-/// `rule.bent_fibril` and the run turns off the axis. Pruning removes tails that branch off a
+/// `rule.bent_fibril` and the run turns off the axis; otherwise its outer pixels, when at least
+/// [`BODY_RUN`] and a fiber width (`rule.axis_px`) of them are at most `rule.fibril` wide.
+/// Pruning removes tails that branch off a
 /// fiber; a tail growing out of the corner of a blunt tip continues the corner's prong with no
 /// junction between them and carries the centreline out along it instead. Taken back to the
 /// body, the end is then carried to the real tip by tip extension.
@@ -426,12 +428,22 @@ fn fibril_free_range(
                 if tail < BODY_RUN {
                     return Some(0);
                 }
+                // A tapered tip with a fibril out of its point: the run as a whole is as wide
+                // as a taper, but its outer pixels are as thin as a fibril, for longer than a
+                // taper's point stays that thin (under a width).
+                let outer = thin.iter().take_while(|&&w| w <= rule.fibril).count();
                 thin.sort_by(f64::total_cmp);
                 let median = thin[thin.len() / 2];
                 let inner = order[(tail + axis_steps).min(order.len() - 1)];
                 let fibril = median <= rule.fibril
                     || (median <= rule.bent_fibril && turns_off_axis(order[0], order[tail], inner));
-                return Some(if fibril { tail } else { 0 });
+                return Some(if fibril {
+                    tail
+                } else if outer >= BODY_RUN && outer as f64 >= rule.axis_px {
+                    outer
+                } else {
+                    0
+                });
             }
             thin.push(widths[i]);
         }

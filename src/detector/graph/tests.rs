@@ -584,6 +584,29 @@ fn the_long_taper_of_a_wide_fiber_is_no_fibril() {
 }
 
 #[test]
+fn a_fibril_out_of_the_point_of_a_taper_is_cut_and_the_taper_kept() {
+    // A taper 4 px wide over 14 px (a taper, not a fibril, by the whole run's median), ending
+    // in a fibril 1 px wide over the 10 px before it.
+    let mut widths = vec![1.0; 10];
+    widths.extend([4.0; 14]);
+    widths.extend([9.0; 30]);
+    let last = widths.len() - 1;
+    let line = straight_centreline(widths.len());
+    assert_eq!(
+        super::fibril_free_range(&line, &widths, NINE_PX_FIBER, false, [false, false]),
+        (10, last)
+    );
+    // A point thin for less than a width is the taper's own, and stays.
+    let mut point = vec![1.0; 5];
+    point.extend([4.0; 19]);
+    point.extend([9.0; 30]);
+    assert_eq!(
+        super::fibril_free_range(&line, &point, NINE_PX_FIBER, false, [false, false]),
+        (0, last)
+    );
+}
+
+#[test]
 fn a_wider_thin_run_is_a_fibril_only_where_it_turns_off_the_axis() {
     // Eight pixels 4 px wide (0.44 fiber widths) at the start, then the body.
     let mut widths = vec![4.0; 8];
