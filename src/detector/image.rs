@@ -93,6 +93,21 @@ impl GrayImage {
         }
     }
 
+    /// The sample at `index` (row-major) scaled to [0, 1] (0 = black), as MATLAB's `im2double`
+    /// does. Panics when `index` is outside the image.
+    ///
+    /// ```
+    /// use fiber_ends::detector::GrayImage;
+    /// let image = GrayImage::from_u16(2, 1, vec![0, 65535]).unwrap();
+    /// assert_eq!((image.unit(0), image.unit(1)), (0.0, 1.0));
+    /// ```
+    pub fn unit(&self, index: usize) -> f64 {
+        match self {
+            GrayImage::U8 { pixels, .. } => f64::from(pixels[index]) / 255.0,
+            GrayImage::U16 { pixels, .. } => f64::from(pixels[index]) / 65535.0,
+        }
+    }
+
     /// The samples scaled to [0, 1] (0 = black), as MATLAB's `im2double` does.
     pub fn to_unit_f32(&self) -> Vec<f32> {
         match self {

@@ -59,10 +59,7 @@ impl GreyLevels<'_> {
         let (x0, y0) = (x.floor() as usize, y.floor() as usize);
         let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
         let (fx, fy) = (x - x0 as f64, y - y0 as f64);
-        let v = |x: usize, y: usize| match self.image {
-            GrayImage::U8 { pixels, .. } => f64::from(pixels[y * w + x]) / 255.0,
-            GrayImage::U16 { pixels, .. } => f64::from(pixels[y * w + x]) / 65535.0,
-        };
+        let v = |x: usize, y: usize| self.image.unit(y * w + x);
         let top = v(x0, y0) * (1.0 - fx) + v(x1, y0) * fx;
         let bottom = v(x0, y1) * (1.0 - fx) + v(x1, y1) * fx;
         Some(top * (1.0 - fy) + bottom * fy)

@@ -62,10 +62,13 @@ pub fn remove_glare(
     let mut level = half_means(image);
     closing(&mut level, half_width, half_height, WINDOW_PX / 4);
     let min_glare = MIN_SIGMAS * sigma;
-    let xs = half_grid_samples(width, half_width);
+    let xs = block_centre_weights(width, half_width, 2);
     let mut removed = image.clone();
     let mut any = false;
-    for (y, &(y0, y1, fy)) in half_grid_samples(height, half_height).iter().enumerate() {
+    for (y, &(y0, y1, fy)) in block_centre_weights(height, half_height, 2)
+        .iter()
+        .enumerate()
+    {
         let top = &level[y0 * half_width..][..half_width];
         let bottom = &level[y1 * half_width..][..half_width];
         // Most rows have no glare, and a row's glare lies between its first and last cell
@@ -130,15 +133,24 @@ fn half_means_of<T: Copy + Into<f32>>(pixels: &[T], width: usize, unit: f32) -> 
     out
 }
 
-/// For each of `full` pixels along an axis, the two cells of the half-resolution grid (`half`
-/// cells) around it and the weight of the second: bilinear interpolation between block centres,
-/// edges held.
-fn half_grid_samples(full: usize, half: usize) -> Vec<(usize, usize, f32)> {
+/// For each of `full` pixels along an axis, the two cells of a grid of `cells` blocks `block`
+/// pixels wide around it and the weight of the second: bilinear interpolation between block
+/// centres, edges held.
+///
+/// ```
+/// use fiber_ends::detector::graph::glare::block_centre_weights;
+/// // Blocks of 4 px: pixel 1 is left of the first centre (1.5), pixel 5 between the first two.
+/// let weights = block_centre_weights(8, 2, 4);
+/// assert_eq!(weights[1], (0, 1, 0.0));
+/// assert_eq!(weights[5], (0, 1, 0.875));
+/// ```
+pub fn block_centre_weights(full: usize, cells: usize, block: usize) -> Vec<(usize, usize, f32)> {
+    let last = cells.saturating_sub(1);
     (0..full)
         .map(|p| {
-            let g = ((p as f32 + 0.5) / 2.0 - 0.5).clamp(0.0, (half - 1) as f32);
+            let g = ((p as f32 + 0.5) / block as f32 - 0.5).clamp(0.0, last as f32);
             let lo = g.floor() as usize;
-            (lo, (lo + 1).min(half - 1), g - lo as f32)
+            (lo, (lo + 1).min(last), g - lo as f32)
         })
         .collect()
 }

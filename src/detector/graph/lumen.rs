@@ -53,13 +53,8 @@ pub fn fill_lumens(
         return 0;
     }
     let limit = LUMEN_SIGMAS * sigma.max(1e-6);
-    let is_dark = |i: usize| {
-        let value = match image {
-            GrayImage::U8 { pixels, .. } => f32::from(pixels[i]) / 255.0,
-            GrayImage::U16 { pixels, .. } => f32::from(pixels[i]) / 65535.0,
-        };
-        polarity.towards_fibers(value, background) >= limit
-    };
+    // An f32 holds every u8 and u16 sample's unit value exactly as rounded from the f64.
+    let is_dark = |i: usize| polarity.towards_fibers(image.unit(i) as f32, background) >= limit;
     let dark_enough = |count: usize, len: usize| count as f32 >= LUMEN_SHARE * len as f32;
     let mut fill = vec![false; w * h];
     let mut marked = Vec::new();

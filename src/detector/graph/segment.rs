@@ -36,7 +36,7 @@ use crate::detector::components::Components;
 use crate::detector::config::micrometres_in_pixels;
 use crate::detector::fill_holes::fill_holes_in;
 use crate::detector::graph::box_blur::{box_blur, box_blur_in_place};
-use crate::detector::graph::glare::remove_glare;
+use crate::detector::graph::glare::{block_centre_weights, remove_glare};
 use crate::detector::graph::holes::{fill_narrow_holes, widest_hole_px};
 use crate::detector::graph::hysteresis::grow;
 use crate::detector::graph::lines::{cut_joining_lines, cut_thin_lines};
@@ -595,13 +595,8 @@ impl CoarseBackground {
     fn flatten(&self, image: &GrayImage) -> GrayImage {
         let mean = self.values.iter().sum::<f32>() / self.values.len() as f32;
         let (w, h) = (image.width(), image.height());
-        let cell = |p: usize, cells: usize| {
-            let g = ((p as f32 + 0.5) / BLOCK as f32 - 0.5).clamp(0.0, (cells - 1) as f32);
-            let lo = g.floor() as usize;
-            (lo, (lo + 1).min(cells - 1), g - lo as f32)
-        };
-        let column_cells: Vec<(usize, usize, f32)> =
-            (0..w).map(|x| cell(x, self.columns)).collect();
+        let column_cells = block_centre_weights(w, self.columns, BLOCK);
+        let row_cells = block_centre_weights(h, self.rows, BLOCK);
         let grid_row_across = |gy: usize| -> Vec<f32> {
             let row = &self.values[gy * self.columns..][..self.columns];
             column_cells
@@ -611,7 +606,7 @@ impl CoarseBackground {
         };
         let across: Vec<Vec<f32>> = (0..self.rows).map(grid_row_across).collect();
         let mut fill_gains = |y: usize, gains: &mut [f32]| {
-            let (y0, y1, fy) = cell(y, self.rows);
+            let (y0, y1, fy) = row_cells[y];
             let (top, bottom) = (&across[y0], &across[y1]);
             for ((g, &t), &u) in gains.iter_mut().zip(top).zip(bottom) {
                 let background = t * (1.0 - fy) + u * fy;
