@@ -16,6 +16,8 @@ pub mod pca;
 pub mod pipeline;
 mod runs;
 pub mod segment;
+#[cfg(test)]
+pub(crate) mod test_noise;
 pub mod thinning;
 pub mod threshold;
 pub mod types;

@@ -60,6 +60,7 @@ pub fn box_blur_in_place(values: &mut [f32], width: usize, height: usize, radius
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::detector::test_noise::Lcg;
 
     #[test]
     fn box_blur_keeps_flat_images_and_spreads_a_spike() {
@@ -75,13 +76,10 @@ mod tests {
 
     #[test]
     fn box_blur_equals_the_mean_over_each_window_with_edges_replicated() {
-        let mut state = 7u32;
+        let mut noise = Lcg::new(7);
         for (width, height, radius) in [(9, 6, 1), (7, 5, 2), (4, 3, 2), (1, 8, 3), (6, 1, 1)] {
             let values: Vec<f32> = (0..width * height)
-                .map(|_| {
-                    state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
-                    ((state >> 16) % 100) as f32
-                })
+                .map(|_| (noise.next_bits() % 100) as f32)
                 .collect();
             let at = |x: isize, y: isize| {
                 let x = x.clamp(0, width as isize - 1) as usize;

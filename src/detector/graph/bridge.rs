@@ -308,6 +308,7 @@ mod tests {
     use super::*;
     use crate::detector::components::Components;
     use crate::detector::graph::faint_tip::BODY_SHARE;
+    use crate::detector::test_noise::Lcg;
     use crate::detector::thinning::thin;
     use crate::detector::{GrayImage, Polarity};
 
@@ -335,11 +336,8 @@ mod tests {
     /// the mask of the bar outside the gap.
     fn bar_with_gap(gap: impl Fn(usize, usize, i32) -> i32) -> (GrayImage, Mask) {
         let (w, h) = (100, 40);
-        let mut state = 7u32;
-        let mut noise = move || {
-            state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
-            ((state >> 16) % 7) as i32 - 3
-        };
+        let mut lcg = Lcg::new(7);
+        let mut noise = move || lcg.levels(3);
         let mut mask = Mask::new(w, h);
         let pixels = (0..w * h)
             .map(|i| {

@@ -155,6 +155,7 @@ impl GreyLevels<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::detector::test_noise::Lcg;
 
     fn bar_image(faint_level: u8, noise: &mut impl FnMut() -> i32) -> GrayImage {
         let (w, h) = (60, 15);
@@ -183,11 +184,8 @@ mod tests {
 
     /// Noise of +-3 levels, deterministic.
     fn noise(seed: u32) -> impl FnMut() -> i32 {
-        let mut state = seed;
-        move || {
-            state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
-            ((state >> 16) % 7) as i32 - 3
-        }
+        let mut lcg = Lcg::new(seed);
+        move || lcg.levels(3)
     }
 
     const BODY: f64 = 120.0 / 3.0;

@@ -305,6 +305,7 @@ impl RunningExtreme {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::detector::test_noise::Lcg;
 
     fn direct_closing(values: &[f32], width: usize, height: usize, radius: usize) -> Vec<f32> {
         let extreme = |v: &[f32], pick: fn(f32, f32) -> f32, init: f32| -> Vec<f32> {
@@ -330,13 +331,10 @@ mod tests {
 
     #[test]
     fn closing_equals_the_direct_maximum_then_minimum_over_each_window() {
-        let mut state = 11u32;
+        let mut noise = Lcg::new(11);
         for (width, height, radius) in [(23, 17, 3), (1, 9, 2), (9, 1, 4), (7, 5, 10), (40, 3, 0)] {
             let values: Vec<f32> = (0..width * height)
-                .map(|_| {
-                    state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
-                    (state >> 16) as f32 / 65536.0
-                })
+                .map(|_| noise.next_bits() as f32 / 65536.0)
                 .collect();
             let mut fast = values.clone();
             closing(&mut fast, width, height, radius);
@@ -352,11 +350,10 @@ mod tests {
     fn an_image_without_glare_is_left_alone() {
         // A dark bar on a noisy background.
         let (w, h) = (80, 40);
-        let mut state = 5u32;
+        let mut lcg = Lcg::new(5);
         let pixels: Vec<u8> = (0..w * h)
             .map(|i| {
-                state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
-                let noise = ((state >> 16) % 7) as i32 - 3;
+                let noise = lcg.levels(3);
                 let bar = if (18..23).contains(&(i / w)) { 60 } else { 0 };
                 (150 - bar + noise) as u8
             })

@@ -790,6 +790,7 @@ fn for_each_block<T>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::detector::test_noise::Lcg;
     use crate::detector::threshold::threshold;
 
     /// A bright background falling off by `depth` from left to right, with a dark bar of
@@ -811,11 +812,8 @@ mod tests {
     /// same darkness out of its right end, on a background of 200 with noise of +-4 levels.
     fn faint_bar_with_fibril(contrast: i32) -> GrayImage {
         let (w, h) = (240, 120);
-        let mut state = 12345u32;
-        let mut noise = || {
-            state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
-            ((state >> 16) % 9) as i32 - 4
-        };
+        let mut lcg = Lcg::new(12345);
+        let mut noise = || lcg.levels(4);
         let pixels = (0..w * h)
             .map(|i| {
                 let (x, y) = (i % w, i / w);
@@ -946,11 +944,10 @@ mod tests {
     /// from `seed`.
     fn noisy_scene(seed: u32, scene: impl Fn(f64, f64) -> f64) -> GrayImage {
         let (w, h) = (320, 200);
-        let mut state = seed;
+        let mut lcg = Lcg::new(seed);
         let pixels = (0..w * h)
             .map(|i| {
-                state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
-                let noise = f64::from((state >> 16) % 5) - 2.0;
+                let noise = f64::from(lcg.levels(2));
                 let value = scene((i % w) as f64, (i / w) as f64) + noise;
                 value.clamp(0.0, 255.0) as u8
             })
@@ -1028,7 +1025,7 @@ mod tests {
 
     #[test]
     fn running_window_medians_equal_selected_ones() {
-        let mut state = 5u32;
+        let mut lcg = Lcg::new(5);
         for (columns, rows, half, spread) in [
             (13usize, 9usize, 4usize, 7u32),
             (1, 1, 4, 3),
@@ -1037,10 +1034,7 @@ mod tests {
             (9, 9, 6, 2),
         ] {
             let values: Vec<u16> = (0..columns * rows)
-                .map(|_| {
-                    state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
-                    ((state >> 8) % spread) as u16
-                })
+                .map(|_| ((lcg.next_state() >> 8) % spread) as u16)
                 .collect();
             let mut expected = Vec::new();
             for gy in 0..rows {
@@ -1065,14 +1059,9 @@ mod tests {
 
     #[test]
     fn counted_block_medians_equal_selected_ones() {
-        let mut state = 99u32;
+        let mut lcg = Lcg::new(99);
         for (w, h) in [(50, 37), (16, 16), (1, 40), (33, 1)] {
-            let pixels: Vec<u8> = (0..w * h)
-                .map(|_| {
-                    state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
-                    (state >> 20) as u8
-                })
-                .collect();
+            let pixels: Vec<u8> = (0..w * h).map(|_| (lcg.next_state() >> 20) as u8).collect();
             assert_eq!(
                 block_medians_u8(&pixels, w, h),
                 block_medians(&pixels, w, h),
@@ -1083,13 +1072,10 @@ mod tests {
 
     #[test]
     fn counted_noise_level_equals_the_sampled_one() {
-        let mut state = 7u32;
+        let mut lcg = Lcg::new(7);
         for spread in [1u32, 5, 40, 256] {
             let pixels: Vec<u8> = (0..10_001)
-                .map(|_| {
-                    state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
-                    (100 + (state >> 16) % spread).min(255) as u8
-                })
+                .map(|_| (100 + lcg.next_bits() % spread).min(255) as u8)
                 .collect();
             let image = GrayImage::from_u8(pixels.len(), 1, pixels.clone()).unwrap();
             let unit: Vec<f32> = pixels.iter().map(|&p| p as f32 / 255.0).collect();
