@@ -77,14 +77,21 @@ fn scratch_copy(tmp: &Path, name: &str) -> PathBuf {
     dir
 }
 
+/// The scale the bags' frames were drawn at (`um_per_px` in their ground truth): at `replay`'s
+/// default of 1 um/px their fibers would be 5-6 um lines and 190 um fines.
+const FRAMES_METERS_PER_PIXEL: &str = "3e-6";
+
 /// `fiber-ends detect --json` on the bag's PNG frames: one report per frame, in frame order, at
-/// the scale `replay` detects at without a calibration (its `--meters-per-pixel` default).
-fn detect_json_of_the_frames(count: usize, settings: &[&str]) -> Vec<Value> {
+/// `meters_per_pixel` (the scale `replay` was given, or its `--meters-per-pixel` default).
+fn detect_json_of_the_frames(
+    count: usize,
+    meters_per_pixel: &str,
+    settings: &[&str],
+) -> Vec<Value> {
     let frames: Vec<PathBuf> = (0..count)
         .map(|i| testdata("frames").join(format!("frame_{i:02}.png")))
         .collect();
-    let scale = fiber_ends::cli::replay::DEFAULT_METERS_PER_PIXEL.to_string();
-    let mut command = args!["detect", "--json", "--meters-per-pixel", &scale];
+    let mut command = args!["detect", "--json", "--meters-per-pixel", meters_per_pixel];
     command.extend(settings.iter().map(std::ffi::OsString::from));
     command.extend(frames.iter().map(std::ffi::OsString::from));
     let output = fiber_ends(command);
@@ -172,11 +179,18 @@ fn every_test_bag_replays_to_the_detections_of_its_frames() {
             &[5, 6, 5],
         ),
     ];
-    let references = detect_json_of_the_frames(7, &[]);
+    let references = detect_json_of_the_frames(7, FRAMES_METERS_PER_PIXEL, &[]);
     assert_eq!(references.len(), 7);
     for (number, (bag, topic, expect_topic, frames)) in cases.iter().enumerate() {
         let out = tmp.path().join(format!("{number}.jsonl"));
-        let mut command = args!["replay", &testdata(bag), "--out", &out];
+        let mut command = args![
+            "replay",
+            &testdata(bag),
+            "--out",
+            &out,
+            "--meters-per-pixel",
+            FRAMES_METERS_PER_PIXEL
+        ];
         if let Some(topic) = topic {
             command.extend(args!["--topic", topic]);
         }
@@ -270,7 +284,8 @@ fn replay_takes_the_settings_detect_takes() {
     let config = tmp.path().join("detector.yaml");
     fs::write(&config, "median_window: 15\nmin_major_axis_ratio: 0.5\n").unwrap();
     let settings = ["--config", config.to_str().unwrap(), "--polarity", "dark"];
-    let references = detect_json_of_the_frames(5, &settings);
+    let default_scale = fiber_ends::cli::replay::DEFAULT_METERS_PER_PIXEL.to_string();
+    let references = detect_json_of_the_frames(5, &default_scale, &settings);
     let out = tmp.path().join("configured.jsonl");
     let mut command = args!["replay", &testdata("mono8_mcap"), "--out", &out];
     command.extend(settings.iter().map(std::ffi::OsString::from));

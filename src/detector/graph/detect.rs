@@ -127,9 +127,15 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
             grey.as_ref(),
             &params,
         );
-        for graph_fiber in found {
-            if !is_fiber_sized(&graph_fiber, min_length_px, min_width_px, &params) {
-                continue;
+        let (kept, dropped): (Vec<_>, Vec<_>) = found
+            .into_iter()
+            .partition(|f| is_fiber_sized(f, min_length_px, min_width_px, &params));
+        // A tangle needs two fibers: one fiber that only lines or fines cross or touch is
+        // isolated, and they are in its grippers' way only where they come near.
+        let alone = kept.len() == 1 && !dropped.is_empty();
+        for mut graph_fiber in kept {
+            if alone {
+                graph_fiber.untangle(&dropped, params.clearance_radius_px);
             }
             let mut fiber = Fiber {
                 id: fibers.len() as u32,
@@ -223,8 +229,9 @@ fn longest_possible_centreline(info: &crate::detector::components::ComponentInfo
 /// of trash or a dust blob, wide enough not to be a line (a meniscus edge, a scratch), and open.
 /// A fiber is a strand with two ends; a closed ring whose skeleton has no end at all is the rim
 /// of a droplet or a bubble (and were it a fiber curled until its tips fused, it would offer no
-/// end to grasp). An entangled component is kept whatever its shape when it is long enough (a
-/// tangle is not slender): it must be reported so that nobody grasps it blindly.
+/// end to grasp). A strand of an entangled component is kept whatever its shape when it is long
+/// enough and no line (a tangle is not slender): it must be reported so that nobody grasps it
+/// blindly.
 fn is_fiber_sized(
     fiber: &super::GraphFiber,
     min_length_px: f64,
@@ -235,13 +242,17 @@ fn is_fiber_sized(
         return false;
     }
     let m = &fiber.measurements;
-    let long_enough = m.contour_length_px >= min_length_px;
+    let long_and_no_line = m.contour_length_px >= min_length_px && !is_line(fiber, min_width_px);
     if fiber.flags.contains(&FiberFlag::Entangled) {
-        return long_enough;
+        return long_and_no_line;
     }
-    long_enough
-        && m.contour_length_px >= params.min_aspect_ratio * m.mean_width_px
-        && m.mean_width_px >= min_width_px
+    long_and_no_line && m.contour_length_px >= params.min_aspect_ratio * m.mean_width_px
+}
+
+/// Whether `fiber` is narrower on average than the narrowest fiber (`min_width_px`): a line
+/// (meniscus edge, droplet rim, scratch), also where it crosses a fiber.
+fn is_line(fiber: &super::GraphFiber, min_width_px: f64) -> bool {
+    fiber.measurements.mean_width_px < min_width_px
 }
 
 #[cfg(test)]
@@ -398,6 +409,58 @@ mod tests {
         let uncut = detect_graph(&image, &at(0.0, 0.0));
         assert!(!uncut.fibers.is_empty());
         assert!(uncut
+            .fibers
+            .iter()
+            .all(|f| f.flags.contains(&FiberFlag::Entangled)));
+    }
+
+    #[test]
+    fn a_fiber_that_only_a_fine_crosses_is_isolated_and_graspable_away_from_it() {
+        // At 2 µm/px: a fiber 12 px wide (24 µm) from x = 40 to x = 260, crossed by a fine 8 px
+        // wide and 96 px (192 µm, under the 200 µm shortest fiber) long at `fine_x`. Grasp
+        // points lie 20 px in from the ends, with clearance circles 45 px across.
+        let scene = |fine_x: usize| {
+            dark_lines_on_light(move |x, y| {
+                let fiber = (94..106).contains(&y) && (40..260).contains(&x);
+                let fine = (fine_x..fine_x + 8).contains(&x) && (52..148).contains(&y);
+                fiber || fine
+            })
+        };
+        let config = at_two_micrometres(crate::detector::GraphParams {
+            clearance_radius_px: 45.0,
+            ..Default::default()
+        });
+        let graspable_left_first = |d: &Detection| {
+            let f = &d.fibers[0];
+            let left = usize::from(f.endpoints_px[1][0] < f.endpoints_px[0][0]);
+            let grasp = f
+                .grasp_points
+                .as_ref()
+                .expect("the graph method sets grasp points");
+            [grasp[left].graspable, grasp[1 - left].graspable]
+        };
+        let isolated = |d: &Detection| {
+            d.fibers.len() == 1
+                && !d.fibers[0].flags.contains(&FiberFlag::Entangled)
+                && !d.fibers[0].flags.contains(&FiberFlag::Crossing)
+        };
+        // Across the middle: one fiber, not entangled, graspable at both ends.
+        let d = detect_graph(&scene(146), &config);
+        assert!(isolated(&d), "{:?}", d.fibers);
+        assert_eq!(graspable_left_first(&d), [true, true]);
+        // Across the fiber within the left grasp point's clearance circle: that one is blocked.
+        let d = detect_graph(&scene(96), &config);
+        assert!(isolated(&d), "{:?}", d.fibers);
+        assert_eq!(graspable_left_first(&d), [false, true]);
+        // A fiber long enough across it makes a tangle of two.
+        let crossed = dark_lines_on_light(|x, y| {
+            let fiber = (94..106).contains(&y) && (40..260).contains(&x);
+            let other = (146..154).contains(&x) && (10..190).contains(&y);
+            fiber || other
+        });
+        let d = detect_graph(&crossed, &config);
+        assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
+        assert!(d
             .fibers
             .iter()
             .all(|f| f.flags.contains(&FiberFlag::Entangled)));

@@ -46,6 +46,9 @@ pub struct GraphFiber {
     pub border_ends: [bool; 2],
     /// Grasp point near each of `ends_px`, same order.
     pub grasp_points: [GraspPoint; 2],
+    /// Whether each grasp point's clearance circle is free and in the image and the fiber long
+    /// enough: its graspability before the rules for entangled fibers and border ends.
+    pub grasp_clear: [bool; 2],
     pub measurements: FiberMeasurements,
     /// Skeleton end points of the component before pruning (image pixels), the candidates.
     pub candidates_px: Vec<[usize; 2]>,
@@ -55,6 +58,34 @@ pub struct GraphFiber {
 }
 
 impl GraphFiber {
+    /// Takes this fiber out of the tangle its component made: the component's other strands,
+    /// `beside`, are no fibers (lines, fines), so it is an isolated fiber. Its grasp points are
+    /// judged as an isolated fiber's, with `beside` as objects the clearance circle of
+    /// `clearance_radius` px must keep clear of: the circle leaves out the fiber's own
+    /// component, which they are part of.
+    pub fn untangle(&mut self, beside: &[GraphFiber], clearance_radius: f64) {
+        self.flags
+            .retain(|f| !matches!(f, FiberFlag::Entangled | FiberFlag::Crossing));
+        for ((g, &clear), &at_border) in self
+            .grasp_points
+            .iter_mut()
+            .zip(&self.grasp_clear)
+            .zip(&self.border_ends)
+        {
+            let blocked = beside.iter().any(|other| {
+                let reach = clearance_radius + 0.5 * other.measurements.mean_width_px;
+                other.centreline_px.iter().any(|p| {
+                    let (dx, dy) = (
+                        p[0] as f64 - g.position_px[0],
+                        p[1] as f64 - g.position_px[1],
+                    );
+                    dx.hypot(dy) <= reach
+                })
+            });
+            g.graspable = clear && !at_border && !blocked;
+        }
+    }
+
     /// Writes this result into a fiber the paper pipeline described (pixel count, major axis,
     /// box stay): ends, candidates, centreline, flags (merged), border ends, grasp points and
     /// measurements.
@@ -672,6 +703,7 @@ fn describe(
         centreline_px: pixels.iter().map(|&p| to_image(p)).collect(),
         flags: Vec::new(),
         border_ends,
+        grasp_clear: grasp_points.each_ref().map(|g| g.graspable),
         grasp_points,
         measurements,
         candidates_px: Vec::new(),
