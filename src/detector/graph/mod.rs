@@ -66,13 +66,8 @@ impl GraphFiber {
     pub fn untangle(&mut self, beside: &[GraphFiber], clearance_radius: f64) {
         self.flags
             .retain(|f| !matches!(f, FiberFlag::Entangled | FiberFlag::Crossing));
-        for ((g, &clear), &at_border) in self
-            .grasp_points
-            .iter_mut()
-            .zip(&self.grasp_clear)
-            .zip(&self.border_ends)
-        {
-            let blocked = beside.iter().any(|other| {
+        self.judge_grasps(|g| {
+            beside.iter().any(|other| {
                 let reach = clearance_radius + 0.5 * other.measurements.mean_width_px;
                 other.centreline_px.iter().any(|p| {
                     let (dx, dy) = (
@@ -81,8 +76,21 @@ impl GraphFiber {
                     );
                     dx.hypot(dy) <= reach
                 })
-            });
-            g.graspable = clear && !at_border && !blocked;
+            })
+        });
+    }
+
+    /// Sets each grasp point's graspability: a clear circle (`grasp_clear`), nothing else in it
+    /// (`blocked` says otherwise), the fiber not entangled and that end not cut by the border.
+    fn judge_grasps(&mut self, blocked: impl Fn(&GraspPoint) -> bool) {
+        let entangled = self.flags.contains(&FiberFlag::Entangled);
+        for ((g, &clear), &at_border) in self
+            .grasp_points
+            .iter_mut()
+            .zip(&self.grasp_clear)
+            .zip(&self.border_ends)
+        {
+            g.graspable = clear && !entangled && !at_border && !blocked(g);
         }
     }
 
@@ -295,13 +303,8 @@ pub fn analyse_component(
                 flags.push(FiberFlag::BorderEnd);
             }
             flags.sort();
-            let entangled = verdict.entangled();
-            for (k, g) in fiber.grasp_points.iter_mut().enumerate() {
-                if entangled || fiber.border_ends[k] {
-                    g.graspable = false;
-                }
-            }
             fiber.flags = flags;
+            fiber.judge_grasps(|_| false);
             fiber.candidates_px = candidates_px.clone();
             fiber.skeleton_ends_px = [
                 to_image(trace.pixels[0]),
