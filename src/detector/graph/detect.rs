@@ -496,53 +496,77 @@ mod tests {
         assert!(!clean(&detect_graph(&image, &at(0.0))));
     }
 
-    #[test]
-    fn a_fiber_ending_on_another_ends_where_their_overlap_does() {
-        // A fiber 24 px wide (rows 130..154, transmittance 0.5) and a narrower one 16 px
-        // wide (transmittance 0.6) coming down from row 10 and ending on it at `tip`; where they
-        // overlap the light through both is the product. The thin fiber's skeleton runs on to
-        // the wide one's centreline (row 142) whatever `tip` is.
-        let image = |tip: usize| {
-            let (w, h) = (300, 200);
-            let pixels = (0..w * h)
-                .map(|i| {
-                    let (x, y) = (i % w, i / w);
-                    let wide = if (130..154).contains(&y) && (30..270).contains(&x) {
-                        0.5
-                    } else {
-                        1.0
-                    };
-                    let thin = if (142..158).contains(&x) && (10..tip).contains(&y) {
-                        0.6
-                    } else {
-                        1.0
-                    };
-                    (220.0 * wide * thin) as u8
-                })
-                .collect();
-            GrayImage::from_u8(w, h, pixels).unwrap()
-        };
+    /// A fiber along `lower_rows` (columns 30..270, transmittance `lower`) and another along
+    /// `upper_columns` (transmittance `upper`) coming down from row 10 and ending at row `tip`;
+    /// where they overlap the light through both is the product.
+    fn fiber_ending_on_another(
+        lower_rows: std::ops::Range<usize>,
+        lower: f64,
+        upper_columns: std::ops::Range<usize>,
+        upper: f64,
+        tip: usize,
+    ) -> GrayImage {
+        let (w, h) = (300, 200);
+        let pixels = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let on_lower = lower_rows.contains(&y) && (30..270).contains(&x);
+                let on_upper = upper_columns.contains(&x) && (10..tip).contains(&y);
+                let lower = if on_lower { lower } else { 1.0 };
+                let upper = if on_upper { upper } else { 1.0 };
+                (220.0 * lower * upper) as u8
+            })
+            .collect();
+        GrayImage::from_u8(w, h, pixels).unwrap()
+    }
+
+    /// The lower end of the fiber that comes down from the top of `image`, which must be
+    /// flagged as one of a crossing.
+    fn resting_end(image: &GrayImage) -> [f64; 2] {
         let config = DetectorConfig {
             method: Method::Graph,
             ..DetectorConfig::default()
         };
+        let d = detect_graph(image, &config);
+        let upper = d
+            .fibers
+            .iter()
+            .find(|f| f.endpoints_px.iter().any(|e| e[1] < 20.0))
+            .unwrap_or_else(|| panic!("{:?}", d.fibers));
+        assert!(
+            upper.flags.contains(&FiberFlag::Crossing),
+            "{:?}",
+            upper.flags
+        );
+        *upper
+            .endpoints_px
+            .iter()
+            .max_by(|a, b| a[1].total_cmp(&b[1]))
+            .unwrap()
+    }
+
+    #[test]
+    fn a_fiber_ending_on_another_ends_where_their_overlap_does() {
+        // A fiber 24 px wide (rows 130..154, transmittance 0.5) and a narrower one 16 px wide
+        // (transmittance 0.6) ending on it. The thin fiber's skeleton runs on to the wide
+        // one's centreline (row 142) whatever `tip` is.
         for tip in [134, 150] {
-            let d = detect_graph(&image(tip), &config);
-            let thin = d
-                .fibers
-                .iter()
-                .find(|f| f.endpoints_px.iter().any(|e| e[1] < 20.0))
-                .unwrap_or_else(|| panic!("{:?}", d.fibers));
+            let resting = resting_end(&fiber_ending_on_another(130..154, 0.5, 142..158, 0.6, tip));
             assert!(
-                thin.flags.contains(&FiberFlag::Crossing),
-                "{:?}",
-                thin.flags
+                (resting[1] - (tip as f64 - 0.5)).abs() < 1.5 && (resting[0] - 149.5).abs() < 1.5,
+                "tip {tip}: {resting:?}"
             );
-            let resting = thin
-                .endpoints_px
-                .iter()
-                .max_by(|a, b| a[1].total_cmp(&b[1]))
-                .unwrap();
+        }
+    }
+
+    #[test]
+    fn a_wide_fiber_ending_on_a_narrower_one_ends_where_it_does() {
+        // A fiber 12 px wide (rows 134..146, transmittance 0.6) and a wider one 24 px wide
+        // (transmittance 0.5) ending on it, or with its end standing out below it. The wide
+        // fiber's skeleton bends into the narrow one's centreline (row 140) wherever its tip
+        // is.
+        for tip in [141, 155] {
+            let resting = resting_end(&fiber_ending_on_another(134..146, 0.6, 138..162, 0.5, tip));
             assert!(
                 (resting[1] - (tip as f64 - 0.5)).abs() < 1.5 && (resting[0] - 149.5).abs() < 1.5,
                 "tip {tip}: {resting:?}"

@@ -74,12 +74,11 @@ impl GreyLevels<'_> {
     /// The median fiber-side contrast at `points` (image pixels), in noise deviations; 0 when
     /// none lies in the image.
     pub fn median_contrast(&self, points: impl IntoIterator<Item = [f64; 2]>) -> f64 {
-        let mut contrasts: Vec<f64> = points
+        let contrasts = points
             .into_iter()
             .filter_map(|p| self.contrast(p[0], p[1]))
             .collect();
-        contrasts.sort_by(f64::total_cmp);
-        contrasts.get(contrasts.len() / 2).copied().unwrap_or(0.0)
+        super::upper_median(contrasts).unwrap_or(0.0)
     }
 
     /// `tip` (image pixels, on the edge of the fiber's mask) carried on along the unit

@@ -22,6 +22,7 @@ pub mod skeleton_graph;
 pub mod tight_mask;
 pub mod tip;
 
+use crate::detector::pca::PrincipalAxes;
 use crate::detector::{
     BoundingBox, Fiber, FiberFlag, FiberMeasurements, GraphParams, GraspPoint, Mask,
 };
@@ -154,6 +155,14 @@ fn padded(mask: &Mask) -> Mask {
 struct Surroundings<'a> {
     all_objects: &'a Mask,
     grey: Option<&'a GreyLevels<'a>>,
+    /// The other fibers of a resolved crossing, which this one's junction ends rest on.
+    others: &'a [OtherFiber<'a>],
+}
+
+/// Another fiber of the same crossing: its centreline in the padded crop and its width, px.
+struct OtherFiber<'a> {
+    pixels: &'a [[usize; 2]],
+    width: f64,
 }
 
 /// A centreline to report: pixels of the padded crop, and whether each end stops at a junction
@@ -273,18 +282,41 @@ pub fn analyse_component(
             && component.get(x - origin[0], y - origin[1])
     };
     let single_endpoint = graph.end_count() < 2;
+    let median_width = |pixels: &[[usize; 2]]| {
+        upper_median(
+            pixels
+                .iter()
+                .map(|p| distance.width_at(p[0], p[1]))
+                .collect(),
+        )
+        .unwrap_or(1.0)
+    };
+    let fibers_of_crossing: Vec<OtherFiber> = traces
+        .iter()
+        .map(|t| OtherFiber {
+            pixels: &t.pixels,
+            width: median_width(&t.pixels),
+        })
+        .collect();
     traces
-        .into_iter()
-        .map(|trace| {
-            let fiber = describe(
-                &trace,
-                &comp,
-                &distance,
-                offset,
-                Surroundings { all_objects, grey },
-                &own,
-                params,
-            );
+        .iter()
+        .enumerate()
+        .map(|(index, trace)| {
+            let others: Vec<OtherFiber> = fibers_of_crossing
+                .iter()
+                .enumerate()
+                .filter(|&(i, _)| i != index)
+                .map(|(_, f)| OtherFiber {
+                    pixels: f.pixels,
+                    width: f.width,
+                })
+                .collect();
+            let surroundings = Surroundings {
+                all_objects,
+                grey,
+                others: &others,
+            };
+            let fiber = describe(trace, &comp, &distance, offset, surroundings, &own, params);
             let mut flags = Vec::new();
             if verdict.entangled() {
                 flags.push(FiberFlag::Entangled);
@@ -501,38 +533,135 @@ fn fibril_free_range(
     }
 }
 
+/// What the walk of a strand's end at a junction needs: the grey levels, the padded crop's
+/// component and its distance map, the crop's offset in the image, and the crossing's other
+/// fibers.
+struct JunctionScene<'a> {
+    grey: &'a GreyLevels<'a>,
+    comp: &'a Mask,
+    distance: &'a DistanceMap,
+    offset: [f64; 2],
+    others: &'a [OtherFiber<'a>],
+}
+
 /// Where a strand ending at a junction rests on the other fiber ([`overlap_tip`]), in the
 /// crop's coordinates; `inward` runs from the junction inwards, `widths` are the mask widths
-/// along it.
-#[allow(clippy::too_many_arguments)]
+/// along it, `fit` is the arc length the tangent is fitted over.
 fn resting_tip(
-    grey: &GreyLevels,
+    scene: &JunctionScene,
     inward: &[[usize; 2]],
     widths: &[f64],
-    comp: &Mask,
-    distance: &DistanceMap,
-    offset: [f64; 2],
     strand_width: f64,
     fit: f64,
 ) -> Option<[f64; 2]> {
+    let offset = scene.offset;
     let shift = |p: [usize; 2]| [p[0] as f64 + offset[0], p[1] as f64 + offset[1]];
     let in_image: Vec<[f64; 2]> = inward.iter().map(|&p| shift(p)).collect();
-    let leaves = overlap_tip::leaves_band(widths, strand_width)?;
+    let Some(leaves) = overlap_tip::leaves_band(widths, strand_width) else {
+        return wide_resting_tip(scene, inward, strand_width, fit);
+    };
     // The skeleton bends towards the junction while it crosses the other fiber's edge; the
     // strand's axis is taken a width further in.
     let leaves = (leaves + strand_width.ceil() as usize).min(inward.len().saturating_sub(1));
     let tangent = tip::end_tangent(&inward[leaves..], fit)?;
     let ([jx, jy], [ix, iy], start) = (inward[0], in_image[0], in_image[leaves]);
-    let max_px = (ix - start[0]).hypot(iy - start[1]) + 2.0 * distance.width_at(jx, jy);
+    let max_px = (ix - start[0]).hypot(iy - start[1]) + 2.0 * scene.distance.width_at(jx, jy);
     let end = overlap_tip::JunctionEnd {
         inward: &in_image,
         mask_widths: widths,
         strand_width,
         tangent,
     };
-    let in_mask = |x: f64, y: f64| tip::bilinear(comp, x - offset[0], y - offset[1]) >= 0.5;
-    let found = overlap_tip::overlap_tip(grey, &end, leaves, &in_mask, max_px)?;
+    let in_mask = |x: f64, y: f64| tip::bilinear(scene.comp, x - offset[0], y - offset[1]) >= 0.5;
+    let found = overlap_tip::overlap_tip(scene.grey, &end, leaves, &in_mask, max_px)?;
     Some([found[0] - offset[0], found[1] - offset[1]])
+}
+
+/// Where a strand ending at a junction, and as wide as anything there, rests on the narrower
+/// fiber its skeleton bent into ([`overlap_tip::wide_strand_tip`]), in the crop's coordinates;
+/// `inward` runs from the junction inwards.
+fn wide_resting_tip(
+    scene: &JunctionScene,
+    inward: &[[usize; 2]],
+    strand_width: f64,
+    fit: f64,
+) -> Option<[f64; 2]> {
+    let (grey, offset) = (scene.grey, scene.offset);
+    let shift = |p: [f64; 2]| [p[0] + offset[0], p[1] + offset[1]];
+    let as_f64 = |p: [usize; 2]| [p[0] as f64, p[1] as f64];
+    let distance = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+    // The skeleton bends into the other fiber's centreline over about a strand width; the
+    // strand's axis is taken beyond the bend.
+    let axis_from = (strand_width.ceil() as usize).min(inward.len().checked_sub(1)?);
+    let tangent = tip::end_tangent(&inward[axis_from..], fit)?;
+    let (junction, start) = (as_f64(inward[0]), as_f64(inward[axis_from]));
+    let reach = distance(start, junction) + 2.0 * strand_width;
+    // The other fibers' centrelines bend towards the junction inside the strand's corridor too;
+    // their bands are the lines fitted to their pixels beside it.
+    let mut beside: Vec<[usize; 2]> = Vec::new();
+    let mut bands: Vec<(PrincipalAxes, f64)> = Vec::new();
+    for other in scene.others {
+        let near: Vec<[usize; 2]> = other
+            .pixels
+            .iter()
+            .copied()
+            .filter(|&p| {
+                distance(as_f64(p), junction) <= 2.0 * strand_width
+                    && overlap_tip::clear_of_strand(as_f64(p), start, tangent, strand_width)
+            })
+            .collect();
+        if near.len() >= 3 {
+            if let Some(line) = PrincipalAxes::of_pixels(&near) {
+                bands.push((line, 0.5 * other.width));
+            }
+            beside.extend(near);
+        }
+    }
+    let intensity = |p: [usize; 2]| {
+        let [x, y] = shift(as_f64(p));
+        grey.intensity(x, y)
+    };
+    let levels: Vec<f64> = beside.iter().filter_map(|&p| intensity(p)).collect();
+    if levels.len() < 3 {
+        return None;
+    }
+    let level = upper_median(levels)?;
+    let body_end = (axis_from + (2.0 * strand_width).ceil() as usize).min(inward.len());
+    let transmittance = upper_median(
+        inward[axis_from..body_end]
+            .iter()
+            .filter_map(|&p| intensity(p))
+            .map(|v| v / grey.background.max(1e-6))
+            .collect(),
+    )?;
+    let in_band = |x: f64, y: f64| {
+        let crop = [x - offset[0], y - offset[1]];
+        bands
+            .iter()
+            .any(|(line, half_width)| line.project(crop)[1].abs() <= *half_width)
+    };
+    let host = overlap_tip::Host {
+        contains: &in_band,
+        level,
+    };
+    let in_mask = |x: f64, y: f64| tip::bilinear(scene.comp, x - offset[0], y - offset[1]) >= 0.5;
+    let found = overlap_tip::wide_strand_tip(
+        grey,
+        shift(start),
+        tangent,
+        transmittance,
+        &host,
+        &in_mask,
+        reach,
+    )?;
+    Some([found[0] - offset[0], found[1] - offset[1]])
+}
+
+/// The middle of `values` once sorted (the upper of the two middle ones for an even count):
+/// a level that a few outlying samples do not move; `None` for no values.
+pub(crate) fn upper_median(mut values: Vec<f64>) -> Option<f64> {
+    values.sort_by(f64::total_cmp);
+    values.get(values.len() / 2).copied()
 }
 
 /// The longest cut face, in fiber widths, a border end is moved to the middle of: a fiber
@@ -550,15 +679,17 @@ fn describe(
     own: &impl Fn(usize, usize) -> bool,
     params: &GraphParams,
 ) -> GraphFiber {
-    let Surroundings { all_objects, grey } = surroundings;
+    let Surroundings {
+        all_objects,
+        grey,
+        others,
+    } = surroundings;
     let all_widths: Vec<f64> = trace
         .pixels
         .iter()
         .map(|p| distance.width_at(p[0], p[1]))
         .collect();
-    let mut sorted = all_widths.clone();
-    sorted.sort_by(f64::total_cmp);
-    let width = sorted.get(sorted.len() / 2).copied().unwrap_or(1.0);
+    let width = upper_median(all_widths.clone()).unwrap_or(1.0);
     // The last half width or so of a thinned end bends towards a corner of the tip: leave it out
     // of the tangent and extend from where the centreline is still on the fiber's axis.
     let trim = params.tip_trim_widths * width;
@@ -612,16 +743,14 @@ fn describe(
                     } else {
                         widths.iter().rev().copied().collect()
                     };
-                    resting_tip(
+                    let scene = JunctionScene {
                         grey,
-                        &inward,
-                        &inward_widths,
                         comp,
                         distance,
                         offset,
-                        width,
-                        fit,
-                    )
+                        others,
+                    };
+                    resting_tip(&scene, &inward, &inward_widths, width, fit)
                 })
                 .unwrap_or(as_f64(end));
         }
