@@ -419,11 +419,11 @@ mod tests {
         // At 2 µm/px: a fiber 12 px wide (24 µm) from x = 40 to x = 260, crossed by a fine 8 px
         // wide and 96 px (192 µm, under the 200 µm shortest fiber) long at `fine_x`. Grasp
         // points lie 20 px in from the ends, with clearance circles 45 px across.
+        let fiber = |x: usize, y: usize| (94..106).contains(&y) && (40..260).contains(&x);
         let scene = |fine_x: usize| {
             dark_lines_on_light(move |x, y| {
-                let fiber = (94..106).contains(&y) && (40..260).contains(&x);
                 let fine = (fine_x..fine_x + 8).contains(&x) && (52..148).contains(&y);
-                fiber || fine
+                fiber(x, y) || fine
             })
         };
         let config = at_two_micrometres(crate::detector::GraphParams {
@@ -454,9 +454,8 @@ mod tests {
         assert_eq!(graspable_left_first(&d), [false, true]);
         // A fiber long enough across it makes a tangle of two.
         let crossed = dark_lines_on_light(|x, y| {
-            let fiber = (94..106).contains(&y) && (40..260).contains(&x);
             let other = (146..154).contains(&x) && (10..190).contains(&y);
-            fiber || other
+            fiber(x, y) || other
         });
         let d = detect_graph(&crossed, &config);
         assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);

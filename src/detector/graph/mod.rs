@@ -156,21 +156,37 @@ struct Surroundings<'a> {
     all_objects: &'a Mask,
     grey: Option<&'a GreyLevels<'a>>,
     /// The other fibers of a resolved crossing, which this one's junction ends rest on.
-    others: &'a [OtherFiber<'a>],
+    others: &'a [&'a Trace],
 }
 
-/// Another fiber of the same crossing: its centreline in the padded crop and its width, px.
-struct OtherFiber<'a> {
-    pixels: &'a [[usize; 2]],
-    width: f64,
-}
-
-/// A centreline to report: pixels of the padded crop, and whether each end stops at a junction
-/// (on another fiber) and so is not extended.
+/// A centreline to report: pixels of the padded crop, whether each end stops at a junction
+/// (on another fiber) and so is not extended, and the fiber's width (the median mask width
+/// along it), px.
 struct Trace {
     pixels: Vec<[usize; 2]>,
     ends_at_junction: [bool; 2],
     closed: bool,
+    width: f64,
+}
+
+impl Trace {
+    fn new(
+        pixels: Vec<[usize; 2]>,
+        ends_at_junction: [bool; 2],
+        closed: bool,
+        distance: &DistanceMap,
+    ) -> Trace {
+        let widths = pixels
+            .iter()
+            .map(|p| distance.width_at(p[0], p[1]))
+            .collect();
+        Trace {
+            width: upper_median(widths).unwrap_or(1.0),
+            pixels,
+            ends_at_junction,
+            closed,
+        }
+    }
 }
 
 /// Runs the graph method on one connected component.
@@ -256,19 +272,13 @@ pub fn analyse_component(
                     st.walk.clone(),
                     false,
                 );
-                Trace {
-                    pixels: path.pixels,
-                    ends_at_junction: st.ends_at_junction,
-                    closed: false,
-                }
+                Trace::new(path.pixels, st.ends_at_junction, false, &distance)
             })
             .collect(),
         None => match geodesic::longest_geodesic(graph) {
-            Some(GeodesicPath { pixels, closed, .. }) => vec![Trace {
-                pixels,
-                ends_at_junction: [false, false],
-                closed,
-            }],
+            Some(GeodesicPath { pixels, closed, .. }) => {
+                vec![Trace::new(pixels, [false, false], closed, &distance)]
+            }
             None => return Vec::new(),
         },
     };
@@ -282,34 +292,15 @@ pub fn analyse_component(
             && component.get(x - origin[0], y - origin[1])
     };
     let single_endpoint = graph.end_count() < 2;
-    let median_width = |pixels: &[[usize; 2]]| {
-        upper_median(
-            pixels
-                .iter()
-                .map(|p| distance.width_at(p[0], p[1]))
-                .collect(),
-        )
-        .unwrap_or(1.0)
-    };
-    let fibers_of_crossing: Vec<OtherFiber> = traces
-        .iter()
-        .map(|t| OtherFiber {
-            pixels: &t.pixels,
-            width: median_width(&t.pixels),
-        })
-        .collect();
     traces
         .iter()
         .enumerate()
         .map(|(index, trace)| {
-            let others: Vec<OtherFiber> = fibers_of_crossing
+            let others: Vec<&Trace> = traces
                 .iter()
                 .enumerate()
                 .filter(|&(i, _)| i != index)
-                .map(|(_, f)| OtherFiber {
-                    pixels: f.pixels,
-                    width: f.width,
-                })
+                .map(|(_, other)| other)
                 .collect();
             let surroundings = Surroundings {
                 all_objects,
@@ -541,7 +532,7 @@ struct JunctionScene<'a> {
     comp: &'a Mask,
     distance: &'a DistanceMap,
     offset: [f64; 2],
-    others: &'a [OtherFiber<'a>],
+    others: &'a [&'a Trace],
 }
 
 /// Where a strand ending at a junction rests on the other fiber ([`overlap_tip`]), in the
@@ -589,13 +580,13 @@ fn wide_resting_tip(
     let (grey, offset) = (scene.grey, scene.offset);
     let shift = |p: [f64; 2]| [p[0] + offset[0], p[1] + offset[1]];
     let as_f64 = |p: [usize; 2]| [p[0] as f64, p[1] as f64];
-    let distance = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+    let apart = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
     // The skeleton bends into the other fiber's centreline over about a strand width; the
     // strand's axis is taken beyond the bend.
     let axis_from = (strand_width.ceil() as usize).min(inward.len().checked_sub(1)?);
     let tangent = tip::end_tangent(&inward[axis_from..], fit)?;
     let (junction, start) = (as_f64(inward[0]), as_f64(inward[axis_from]));
-    let reach = distance(start, junction) + 2.0 * strand_width;
+    let reach = apart(start, junction) + 2.0 * strand_width;
     // The other fibers' centrelines bend towards the junction inside the strand's corridor too;
     // their bands are the lines fitted to their pixels beside it.
     let mut beside: Vec<[usize; 2]> = Vec::new();
@@ -606,7 +597,7 @@ fn wide_resting_tip(
             .iter()
             .copied()
             .filter(|&p| {
-                distance(as_f64(p), junction) <= 2.0 * strand_width
+                apart(as_f64(p), junction) <= 2.0 * strand_width
                     && overlap_tip::clear_of_strand(as_f64(p), start, tangent, strand_width)
             })
             .collect();
@@ -689,7 +680,7 @@ fn describe(
         .iter()
         .map(|p| distance.width_at(p[0], p[1]))
         .collect();
-    let width = upper_median(all_widths.clone()).unwrap_or(1.0);
+    let width = trace.width;
     // The last half width or so of a thinned end bends towards a corner of the tip: leave it out
     // of the tangent and extend from where the centreline is still on the fiber's axis.
     let trim = params.tip_trim_widths * width;

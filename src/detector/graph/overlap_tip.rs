@@ -32,6 +32,12 @@ const FAIL_RUN_PX: f64 = 1.5;
 /// cannot be told from the other fiber's noise.
 const MIN_STRAND_SIGMAS: f64 = 4.0;
 
+/// Whether a strand of `transmittance` darkens what it lies on by too little, against the
+/// background's noise, for its overlap to be told from the other fiber's noise.
+fn too_faint_to_tell(grey: &GreyLevels, transmittance: f64) -> bool {
+    (1.0 - transmittance) * grey.background < MIN_STRAND_SIGMAS * grey.sigma
+}
+
 /// A strand's end at a junction, as the walk needs it.
 pub struct JunctionEnd<'a> {
     /// The strand's centreline from the junction inwards, image pixels.
@@ -129,7 +135,7 @@ pub fn overlap_tip(
             .filter_map(|(&p, _)| ratio(p))
             .collect(),
     )?;
-    if (1.0 - transmittance) * grey.background < MIN_STRAND_SIGMAS * grey.sigma {
+    if too_faint_to_tell(grey, transmittance) {
         return None;
     }
     let overlap_level = 0.5 * (1.0 + transmittance);
@@ -275,9 +281,7 @@ pub fn wide_strand_tip(
     in_mask: &impl Fn(f64, f64) -> bool,
     max_px: f64,
 ) -> Option<[f64; 2]> {
-    if grey.polarity != Polarity::Dark
-        || (1.0 - transmittance) * grey.background < MIN_STRAND_SIGMAS * grey.sigma
-    {
+    if grey.polarity != Polarity::Dark || too_faint_to_tell(grey, transmittance) {
         return None;
     }
     let overlap_level = host.level * 0.5 * (1.0 + transmittance);
