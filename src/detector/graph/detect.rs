@@ -127,15 +127,38 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
             grey.as_ref(),
             &params,
         );
-        let (kept, dropped): (Vec<_>, Vec<_>) = found
+        let (kept, mut dropped): (Vec<_>, Vec<_>) = found
             .into_iter()
             .partition(|f| is_fiber_sized(f, min_length_px, min_width_px, &params));
-        // A tangle needs two fibers: one fiber that only lines or fines cross or touch is
-        // isolated, and they are in its grippers' way only where they come near.
-        let alone = kept.len() == 1 && !dropped.is_empty();
-        for mut graph_fiber in kept {
-            if alone {
-                graph_fiber.untangle(&dropped, params.clearance_radius_px);
+        let endless: Vec<bool> = kept.iter().map(|f| is_endless_line(f, &kept)).collect();
+        let (kept, lines): (Vec<_>, Vec<_>) = kept
+            .into_iter()
+            .zip(endless)
+            .partition(|(_, endless)| !endless);
+        let kept: Vec<super::GraphFiber> = kept.into_iter().map(|(f, _)| f).collect();
+        dropped.extend(lines.into_iter().map(|(f, _)| f));
+        // A tangle needs two fibers that touch: a fiber that only lines or fines cross or touch
+        // is isolated (two fibers a meniscus line joins are two isolated fibers), and those
+        // are in its grippers' way only where they come near.
+        let alone: Vec<bool> = (0..kept.len())
+            .map(|i| {
+                kept.len() + dropped.len() > 1
+                    && !kept
+                        .iter()
+                        .enumerate()
+                        .any(|(j, other)| j != i && touch(&kept[i], other))
+            })
+            .collect();
+        let strands: Vec<super::GraphFiber> = kept.iter().chain(&dropped).cloned().collect();
+        for (i, mut graph_fiber) in kept.into_iter().enumerate() {
+            if alone[i] {
+                let beside: Vec<super::GraphFiber> = strands
+                    .iter()
+                    .enumerate()
+                    .filter(|&(j, _)| j != i)
+                    .map(|(_, s)| s.clone())
+                    .collect();
+                graph_fiber.untangle(&beside, params.clearance_radius_px);
             }
             let mut fiber = Fiber {
                 id: fibers.len() as u32,
@@ -247,6 +270,55 @@ fn is_fiber_sized(
         return long_and_no_line;
     }
     long_and_no_line && m.contour_length_px >= params.min_aspect_ratio * m.mean_width_px
+}
+
+/// Share of the width of every fiber it crosses or touches under which a strand that runs from
+/// border to border is a line.
+pub const ENDLESS_LINE_WIDTH_SHARE: f64 = 0.75;
+
+/// Whether `strand`, one of the `strands` of a resolved crossing, is a line (the edge of a
+/// water film) rather than a fiber: it runs through the fibers it crosses from the image border
+/// to the image border, with no end inside the frame, and it is narrower than
+/// [`ENDLESS_LINE_WIDTH_SHARE`] of every strand it touches. A meniscus has no ends: it runs on
+/// out of the frame or closes on itself (closed rings are no fibers anyway), and where it
+/// crosses a fiber the crossing pairs its arms through the fiber. A fiber cut by the border at
+/// both ends would offer no end to grasp either; one that comes in from the border and rests
+/// on another keeps its end there, and the two stay a tangle.
+fn is_endless_line(strand: &super::GraphFiber, strands: &[super::GraphFiber]) -> bool {
+    if strand.border_ends != [true, true] || !strand.flags.contains(&FiberFlag::Crossing) {
+        return false;
+    }
+    let width = strand.measurements.mean_width_px;
+    let mut touched = strands
+        .iter()
+        .filter(|other| !std::ptr::eq(*other, strand) && touch(strand, other))
+        .peekable();
+    touched.peek().is_some()
+        && touched.all(|other| width < ENDLESS_LINE_WIDTH_SHARE * other.measurements.mean_width_px)
+}
+
+/// Whether the centrelines of two fibers of one component come within half their widths and a
+/// pixel of each other: they cross or touch.
+fn touch(a: &super::GraphFiber, b: &super::GraphFiber) -> bool {
+    let reach = 0.5 * (a.measurements.mean_width_px + b.measurements.mean_width_px) + 1.0;
+    let cell = reach.ceil().max(1.0) as usize;
+    let mut cells: std::collections::HashMap<(usize, usize), Vec<[usize; 2]>> =
+        std::collections::HashMap::new();
+    for &p in &b.centreline_px {
+        cells.entry((p[0] / cell, p[1] / cell)).or_default().push(p);
+    }
+    a.centreline_px.iter().any(|p| {
+        let (cx, cy) = (p[0] / cell, p[1] / cell);
+        (cx.saturating_sub(1)..=cx + 1).any(|x| {
+            (cy.saturating_sub(1)..=cy + 1).any(|y| {
+                cells.get(&(x, y)).is_some_and(|near| {
+                    near.iter().any(|q| {
+                        (p[0] as f64 - q[0] as f64).hypot(p[1] as f64 - q[1] as f64) <= reach
+                    })
+                })
+            })
+        })
+    })
 }
 
 /// Whether `fiber` is narrower on average than the narrowest fiber (`min_width_px`): a line
@@ -370,6 +442,22 @@ mod tests {
         }
     }
 
+    /// Whether every fiber of `d` is flagged entangled (and there is one).
+    fn all_entangled(d: &Detection) -> bool {
+        !d.fibers.is_empty()
+            && d.fibers
+                .iter()
+                .all(|f| f.flags.contains(&FiberFlag::Entangled))
+    }
+
+    /// Whether `fiber` ends at the left and right edges (x = 39.5 and 259.5) of the fibers
+    /// the line scenes below lay from x = 40 to x = 260.
+    fn spans_columns_40_to_260(fiber: &Fiber) -> bool {
+        let mut xs: Vec<f64> = fiber.endpoints_px.iter().map(|e| e[0]).collect();
+        xs.sort_by(f64::total_cmp);
+        xs.len() == 2 && (xs[0] - 39.5).abs() < 2.0 && (xs[1] - 259.5).abs() < 2.0
+    }
+
     #[test]
     fn meniscus_lines_across_a_fiber_neither_tangle_it_nor_count_as_fibers() {
         // At 2 µm/px: a fiber 12 px wide (24 µm) from x = 40 to x = 260, crossed by a meniscus
@@ -399,19 +487,10 @@ mod tests {
         assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
         let fiber = &d.fibers[0];
         assert!(!fiber.flags.contains(&FiberFlag::Entangled));
-        let mut xs: Vec<f64> = fiber.endpoints_px.iter().map(|e| e[0]).collect();
-        xs.sort_by(f64::total_cmp);
-        assert!(
-            (xs[0] - 39.5).abs() < 2.0 && (xs[1] - 259.5).abs() < 2.0,
-            "{xs:?}"
-        );
+        assert!(spans_columns_40_to_260(fiber), "{:?}", fiber.endpoints_px);
         // Without the line rule the fiber and the lines are one entangled object.
         let uncut = detect_graph(&image, &at(0.0, 0.0));
-        assert!(!uncut.fibers.is_empty());
-        assert!(uncut
-            .fibers
-            .iter()
-            .all(|f| f.flags.contains(&FiberFlag::Entangled)));
+        assert!(all_entangled(&uncut));
     }
 
     #[test]
@@ -459,21 +538,20 @@ mod tests {
         });
         let d = detect_graph(&crossed, &config);
         assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
-        assert!(d
-            .fibers
-            .iter()
-            .all(|f| f.flags.contains(&FiberFlag::Entangled)));
+        assert!(all_entangled(&d));
     }
 
     #[test]
-    fn a_meniscus_line_as_wide_as_a_thin_fiber_does_not_tangle_the_fiber_it_crosses() {
-        // At 2 µm/px: a fiber 14 px wide (28 µm) crossed at 76 degrees by a line 5 px wide
-        // (10 µm) from the top edge to the bottom edge: wider than the 7 µm line width, under
-        // the 12 µm joining width.
+    fn a_meniscus_line_as_wide_as_a_thin_fiber_does_not_tangle_the_fibers_it_joins() {
+        // At 2 µm/px: fibers 14 px wide (28 µm) along rows 23..37 and 163..177, joined at
+        // 76 degrees by a line 5 px wide (10 µm) that comes from the top edge, crosses the
+        // first and ends on the second: wider than the 7 µm line width, under the 12 µm
+        // joining width. (A line from border to border is no fiber by its ends alone.)
         let image = dark_lines_on_light(|x, y| {
-            let fiber = (93..107).contains(&y) && (40..260).contains(&x);
-            let line = (100 + y / 4..105 + y / 4).contains(&x);
-            fiber || line
+            let fibers =
+                ((23..37).contains(&y) || (163..177).contains(&y)) && (40..260).contains(&x);
+            let line = (100 + y / 4..105 + y / 4).contains(&x) && y < 170;
+            fibers || line
         });
         let at = |joining_line_width_um| {
             at_two_micrometres(crate::detector::GraphParams {
@@ -481,18 +559,71 @@ mod tests {
                 ..Default::default()
             })
         };
-        // One fiber, not entangled, with both its ends.
+        // Two fibers, not entangled, with both their ends.
         let clean = |d: &Detection| {
-            d.fibers.len() == 1 && !d.fibers[0].flags.contains(&FiberFlag::Entangled) && {
-                let mut xs: Vec<f64> = d.fibers[0].endpoints_px.iter().map(|e| e[0]).collect();
-                xs.sort_by(f64::total_cmp);
-                (xs[0] - 39.5).abs() < 2.0 && (xs[1] - 259.5).abs() < 2.0
-            }
+            d.fibers.len() == 2
+                && d.fibers
+                    .iter()
+                    .all(|f| !f.flags.contains(&FiberFlag::Entangled) && spans_columns_40_to_260(f))
         };
         let d = detect_graph(&image, &at(12.0));
         assert!(clean(&d), "{:?}", d.fibers);
-        // Without the rule the line takes the fiber's left half.
+        // Without the rule the line between them, 252 µm long, is a fiber crossing both.
         assert!(!clean(&detect_graph(&image, &at(0.0))));
+    }
+
+    #[test]
+    fn a_line_without_free_ends_narrower_than_the_fiber_it_crosses_is_no_fiber() {
+        // At 2 µm/px: a fiber 20 px wide (40 µm) from x = 40 to x = 260, crossed at 76 degrees
+        // by a line 7 px wide (14 µm, over the 12 µm joining width, so the line rules leave it)
+        // running from the top edge down to row `bottom`.
+        let scene = |bottom: usize| {
+            dark_lines_on_light(move |x, y| {
+                let fiber = (90..110).contains(&y) && (40..260).contains(&x);
+                let line = (100 + y / 4..107 + y / 4).contains(&x) && y < bottom;
+                fiber || line
+            })
+        };
+        let config = at_two_micrometres(Default::default());
+        // Border to border it is a meniscus: one fiber, neither entangled nor crossing.
+        let d = detect_graph(&scene(200), &config);
+        assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
+        assert!(
+            spans_columns_40_to_260(&d.fibers[0]),
+            "{:?}",
+            d.fibers[0].endpoints_px
+        );
+        assert!(!d.fibers[0].flags.contains(&FiberFlag::Entangled));
+        assert!(!d.fibers[0].flags.contains(&FiberFlag::Crossing));
+        // Coming in from the border and ending on the fiber (the stub below it is too short for a
+        // strand) it is a thin fiber resting on the fiber: two, entangled.
+        let d = detect_graph(&scene(170), &config);
+        assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
+        assert!(d.fibers.iter().any(spans_columns_40_to_260));
+        assert!(all_entangled(&d));
+    }
+
+    #[test]
+    fn two_fibers_that_only_a_short_line_joins_are_two_isolated_fibers() {
+        // At 2 µm/px: two fibers 12 px wide (24 µm) along rows 60..72 and 120..132, joined by a
+        // piece 7 px wide (14 µm) and 48 px (96 µm) long: wider than the 12 µm joining width, so
+        // the mask keeps it and the two are one object, and too short to be reported.
+        let image = dark_lines_on_light(|x, y| {
+            let fibers =
+                ((60..72).contains(&y) || (120..132).contains(&y)) && (40..260).contains(&x);
+            let link = (147..154).contains(&x) && (72..120).contains(&y);
+            fibers || link
+        });
+        let d = detect_graph(&image, &at_two_micrometres(Default::default()));
+        assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
+        for fiber in &d.fibers {
+            assert!(
+                !fiber.flags.contains(&FiberFlag::Entangled),
+                "{:?}",
+                fiber.flags
+            );
+            assert!(spans_columns_40_to_260(fiber), "{:?}", fiber.endpoints_px);
+        }
     }
 
     /// A fiber along `lower_rows` (columns 30..270, transmittance `lower`) and another along
