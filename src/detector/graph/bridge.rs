@@ -37,13 +37,15 @@ const DIRECTION_STEPS: usize = 12;
 const MAX_ENDS: usize = 4000;
 
 /// A skeleton end of one object: where it is, which way the fiber leaves through it, how wide
-/// the fiber is there.
+/// the fiber is there, and which skeleton end pixels it stands for (its own twice, or the two
+/// arms of a forked tip).
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct End {
     at: [f64; 2],
     outward: [f64; 2],
     width: f64,
     label: u32,
+    arms: [usize; 2],
 }
 
 /// Joins the pieces of broken fibers in `mask`: for every pair of skeleton ends of different
@@ -124,11 +126,13 @@ pub fn bridge_cracks(
     let mut used = vec![false; ends.len()];
     let mut bridges = 0;
     for (_, i, j) in pairs {
-        if used[i] || used[j] {
+        let arms = [ends[i].arms, ends[j].arms].concat();
+        if arms.iter().any(|&arm| used[arm]) {
             continue;
         }
-        used[i] = true;
-        used[j] = true;
+        for arm in arms {
+            used[arm] = true;
+        }
         let radius = 0.5 * ends[i].width.min(ends[j].width);
         draw_bar(mask, ends[i].at, ends[j].at, radius);
         bridges += 1;
@@ -176,7 +180,10 @@ fn gap_is_hidden(grey: &GreyLevels, mask: &Mask, a: [f64; 2], b: [f64; 2], flank
 
 /// Every skeleton pixel with exactly one skeleton neighbour, with its outward direction (from
 /// the pixel [`DIRECTION_STEPS`] along the centreline towards the end) and the object's width
-/// across the centreline there.
+/// across the centreline there. A forked end, two short arms out of one junction (thinning
+/// splits a tip that a glint or a notch hollows), is also one end between the arms' ends,
+/// pointing the way of both: each arm alone points off the fiber's axis. Either the arms or
+/// the fork take part in a bridge, not both.
 fn skeleton_ends(mask: &Mask, skeleton: &Mask, labels: &[u32]) -> Vec<End> {
     let (w, h) = (skeleton.width, skeleton.height);
     let neighbours = |x: usize, y: usize| -> Vec<[usize; 2]> {
@@ -190,7 +197,9 @@ fn skeleton_ends(mask: &Mask, skeleton: &Mask, labels: &[u32]) -> Vec<End> {
         }
         out
     };
-    let mut ends = Vec::new();
+    // Each end, with the pixel where its inward walk met a junction before it had gone
+    // DIRECTION_STEPS.
+    let mut ends: Vec<(End, Option<[usize; 2]>)> = Vec::new();
     // The skeleton is a sparse fraction of the frame: skip to its pixels a word at a time.
     let skeleton_pixels = skeleton
         .data
@@ -210,6 +219,7 @@ fn skeleton_ends(mask: &Mask, skeleton: &Mask, labels: &[u32]) -> Vec<End> {
         }
         // Walk inward along the chain of pixels with two neighbours.
         let (mut previous, mut current) = ([x, y], [x, y]);
+        let mut junction = None;
         for _ in 0..DIRECTION_STEPS {
             let next: Vec<[usize; 2]> = neighbours(current[0], current[1])
                 .into_iter()
@@ -220,7 +230,11 @@ fn skeleton_ends(mask: &Mask, skeleton: &Mask, labels: &[u32]) -> Vec<End> {
                     previous = current;
                     current = *only;
                 }
-                _ => break,
+                [] => break,
+                _ => {
+                    junction = Some(current);
+                    break;
+                }
             }
         }
         let d = [x as f64 - current[0] as f64, y as f64 - current[1] as f64];
@@ -236,14 +250,68 @@ fn skeleton_ends(mask: &Mask, skeleton: &Mask, labels: &[u32]) -> Vec<End> {
             .iter()
             .map(|&direction| width_across(mask, current, direction))
             .fold(width_across(mask, current, outward), f64::min);
-        ends.push(End {
+        let end = End {
             at: [x as f64, y as f64],
             outward,
             width,
             label: labels[y * w + x],
+            arms: [ends.len(); 2],
+        };
+        ends.push((end, junction));
+    }
+    merge_forks(ends)
+}
+
+/// The ends, and for every pair of arms out of one junction (their walks stopped within a
+/// pixel of each other) with no third arm there, one more: at the middle of the two, pointing
+/// the way of their outward directions' sum, as wide as the wider.
+fn merge_forks(ends: Vec<(End, Option<[usize; 2]>)>) -> Vec<End> {
+    // Ends by the pixel their walk stopped at, so that each finds its mates among a few.
+    let mut by_junction: std::collections::HashMap<[usize; 2], Vec<usize>> =
+        std::collections::HashMap::new();
+    for (i, (_, junction)) in ends.iter().enumerate() {
+        if let Some(junction) = junction {
+            by_junction.entry(*junction).or_default().push(i);
+        }
+    }
+    let mates = |i: usize| -> Vec<usize> {
+        let (end, Some(j)) = ends[i] else {
+            return Vec::new();
+        };
+        let mut mates: Vec<usize> = (j[0].saturating_sub(1)..=j[0] + 1)
+            .flat_map(|x| (j[1].saturating_sub(1)..=j[1] + 1).map(move |y| [x, y]))
+            .filter_map(|pixel| by_junction.get(&pixel))
+            .flatten()
+            .copied()
+            .filter(|&k| k != i && ends[k].0.label == end.label)
+            .collect();
+        mates.sort_unstable();
+        mates
+    };
+    let mut forks = Vec::new();
+    for i in 0..ends.len() {
+        let &[k] = mates(i).as_slice() else {
+            continue;
+        };
+        if k < i || mates(k) != [i] {
+            continue;
+        }
+        let (a, b) = (ends[i].0, ends[k].0);
+        let sum = [a.outward[0] + b.outward[0], a.outward[1] + b.outward[1]];
+        let len = (sum[0] * sum[0] + sum[1] * sum[1]).sqrt();
+        // Arms pointing opposite ways are no forked tip.
+        if len < 1e-9 {
+            continue;
+        }
+        forks.push(End {
+            at: [0.5 * (a.at[0] + b.at[0]), 0.5 * (a.at[1] + b.at[1])],
+            outward: [sum[0] / len, sum[1] / len],
+            width: a.width.max(b.width),
+            label: a.label,
+            arms: [i, k],
         });
     }
-    ends
+    ends.into_iter().map(|(end, _)| end).chain(forks).collect()
 }
 
 /// Directions of the chords through a skeleton end's inner pixel, an eighth of a turn apart.
@@ -391,6 +459,37 @@ mod tests {
         // Nor is a glint beside the gap rather than over it.
         let (image, mask) = bar_with_gap(|_, y, _| if y < 9 { 255 } else { 150 });
         assert_eq!(bridged_seeing(&image, mask), 0);
+    }
+
+    #[test]
+    fn a_crack_between_forked_tips_is_bridged() {
+        // Two pieces of a bar 11 px wide, 4 px apart, each facing tip hollowed by a V notch
+        // about 9 px deep and as wide as the bar at its mouth (a glint's imprint): thinning
+        // forks both tips, and the arms splay too far apart for any two of them to face.
+        let mut mask = bars(&[(5..46, 10..21), (50..95, 10..21)]);
+        for x in 38..58 {
+            let depth = if x < 48 { x - 38 } else { 57 - x };
+            for y in 10..21 {
+                if depth > 0 && (y as f64 - 15.0).abs() < 0.7 * depth as f64 {
+                    mask.set(x, y, false);
+                }
+            }
+        }
+        let skeleton = thin(&mask);
+        let ends = (0..mask.height)
+            .flat_map(|y| (0..mask.width).map(move |x| (x, y)))
+            .filter(|&(x, y)| {
+                let neighbours = (x.saturating_sub(1)..=x + 1)
+                    .flat_map(|nx| (y.saturating_sub(1)..=y + 1).map(move |ny| (nx, ny)))
+                    .filter(|&(nx, ny)| {
+                        (nx, ny) != (x, y) && skeleton.get_padded(nx as isize, ny as isize)
+                    })
+                    .count();
+                skeleton.get(x, y) && neighbours == 1
+            })
+            .count();
+        assert_eq!(ends, 6, "two forked tips and the two outer ends");
+        assert_eq!(bridged(mask), (1, 1));
     }
 
     #[test]
