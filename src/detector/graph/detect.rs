@@ -542,6 +542,43 @@ mod tests {
     }
 
     #[test]
+    fn a_short_fine_across_a_grasp_point_blocks_it() {
+        // At 2 µm/px: a fiber 12 px wide from x = 40 to x = 260 along rows 94..106, crossed at
+        // `fine_x` by a fine 8 px wide (16 µm, wider than any fibril) and 40 px long, whose arms
+        // beyond the fiber are short enough to be pruned as fibril tails: the skeleton is one
+        // fiber's. The grasp points lie 20 px in from the ends (x = 60 and 240), with clearance
+        // circles 12 px in radius.
+        let scene = |fine_x: usize, fine_width: usize, fine_rows: std::ops::Range<usize>| {
+            dark_lines_on_light(move |x, y| {
+                let fiber = (94..106).contains(&y) && (40..260).contains(&x);
+                let fine = (fine_x..fine_x + fine_width).contains(&x) && fine_rows.contains(&y);
+                fiber || fine
+            })
+        };
+        let config = at_two_micrometres(Default::default());
+        let graspable_left_first = |d: &Detection| {
+            assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
+            let f = &d.fibers[0];
+            assert!(spans_columns_40_to_260(f), "{:?}", f.endpoints_px);
+            assert!(!f.flags.contains(&FiberFlag::Entangled));
+            let left = usize::from(f.endpoints_px[1][0] < f.endpoints_px[0][0]);
+            let grasp = f.grasp_points.as_ref().expect("grasp points");
+            [grasp[left].graspable, grasp[1 - left].graspable]
+        };
+        let graspable = |fine_x, fine_width, fine_rows| {
+            graspable_left_first(&detect_graph(
+                &scene(fine_x, fine_width, fine_rows),
+                &config,
+            ))
+        };
+        assert_eq!(graspable(57, 8, 80..120), [false, true]);
+        // Across the middle it is in neither circle.
+        assert_eq!(graspable(147, 8, 80..120), [true, true]);
+        // A fibril 3 px wide off the fiber's side at the grasp point is closed on with it.
+        assert_eq!(graspable(59, 3, 84..94), [true, true]);
+    }
+
+    #[test]
     fn a_meniscus_line_as_wide_as_a_thin_fiber_does_not_tangle_the_fibers_it_joins() {
         // At 2 µm/px: fibers 14 px wide (28 µm) along rows 23..37 and 163..177, joined at
         // 76 degrees by a line 5 px wide (10 µm) that comes from the top edge, crosses the

@@ -660,6 +660,24 @@ pub(crate) fn upper_median(mut values: Vec<f64>) -> Option<f64> {
 /// four widths, lies along the border rather than leaving through it.
 const MAX_CUT_FACE_WIDTHS: f64 = 4.0;
 
+/// Squared distance from `p` to the segment from `a` to `b`.
+fn squared_distance_to_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let length2 = d[0] * d[0] + d[1] * d[1];
+    let t = if length2 > 0.0 {
+        (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / length2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let q = [a[0] + t * d[0] - p[0], a[1] + t * d[1] - p[1]];
+    q[0] * q[0] + q[1] * q[1]
+}
+
+/// How far beyond its half width about the centreline a fiber's own mask still counts as the
+/// fiber in a clearance circle, px: the mask's edge is ragged by a pixel or so, and the distance
+/// map's width is measured to pixel centres.
+pub const OWN_BAND_MARGIN_PX: f64 = 2.0;
+
 /// Ends, measurements and grasp points of one centreline (flags are the caller's).
 fn describe(
     trace: &Trace,
@@ -810,9 +828,69 @@ fn describe(
         min_length: params.min_graspable_length_px,
     };
     let reversed: Vec<[f64; 2]> = polyline.iter().rev().copied().collect();
+    // The fiber's own pixels near each end are its band about the centreline there, and its
+    // fibrils, which the jaws close on with it; the rest of its component in a clearance circle
+    // (a fine that pruning took off the skeleton, a loop of the fiber itself), anything wider
+    // than a fibril, is in the jaws' way like any other object.
+    let mut band_widths = vec![width; polyline.len()];
+    for &(k, w) in &width_at {
+        band_widths[k] = w;
+    }
+    let near_end = params.grasp_offset_px + params.clearance_radius_px + 2.0 * width;
+    // Segments of the centreline from an end up to `near_end` along it, each with the squared
+    // reach of the band about it.
+    let band_near = |from_start: bool| -> Vec<([f64; 2], [f64; 2], f64)> {
+        let order: Vec<usize> = if from_start {
+            (0..polyline.len()).collect()
+        } else {
+            (0..polyline.len()).rev().collect()
+        };
+        let mut arc = 0.0;
+        let mut band = Vec::new();
+        for pair in order.windows(2) {
+            let (a, b) = (polyline[pair[0]], polyline[pair[1]]);
+            let reach = 0.5 * band_widths[pair[0]].max(band_widths[pair[1]]) + OWN_BAND_MARGIN_PX;
+            band.push((a, b, reach * reach));
+            arc += (b[0] - a[0]).hypot(b[1] - a[1]);
+            if arc > near_end {
+                break;
+            }
+        }
+        if band.is_empty() {
+            let reach = 0.5 * width + OWN_BAND_MARGIN_PX;
+            band.push((polyline[0], polyline[0], reach * reach));
+        }
+        band
+    };
+    let widest_fibril = fibril_rule.bent_fibril;
+    let in_band = |band: &[([f64; 2], [f64; 2], f64)], x: usize, y: usize| {
+        let p = [x as f64, y as f64];
+        let fibril = || {
+            let (cx, cy) = (p[0] - offset[0], p[1] - offset[1]);
+            cx >= 0.0 && cy >= 0.0 && distance.width_at(cx as usize, cy as usize) <= widest_fibril
+        };
+        own(x, y)
+            && (band
+                .iter()
+                .any(|&(a, b, reach2)| squared_distance_to_segment(p, a, b) <= reach2)
+                || fibril())
+    };
+    let (start_band, end_band) = (band_near(true), band_near(false));
     let grasp_points = [
-        measure::grasp_point(&polyline, all_objects, own, rules, !trace.closed),
-        measure::grasp_point(&reversed, all_objects, own, rules, !trace.closed),
+        measure::grasp_point(
+            &polyline,
+            all_objects,
+            |x, y| in_band(&start_band, x, y),
+            rules,
+            !trace.closed,
+        ),
+        measure::grasp_point(
+            &reversed,
+            all_objects,
+            |x, y| in_band(&end_band, x, y),
+            rules,
+            !trace.closed,
+        ),
     ];
     let to_image = |p: [usize; 2]| {
         [
