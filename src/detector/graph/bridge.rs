@@ -14,6 +14,7 @@
 //! are joined up to [`MAX_HIDDEN_GAP_PX`] apart; across plain background, never.
 
 use super::faint_tip::GreyLevels;
+use super::squared_distance_to_segment;
 use crate::detector::runs::first_equal;
 use crate::detector::Mask;
 
@@ -353,18 +354,9 @@ fn draw_bar(mask: &mut Mask, a: [f64; 2], b: [f64; 2], radius: f64) {
     let y0 = (a[1].min(b[1]) - r).floor().max(0.0) as usize;
     let x1 = ((a[0].max(b[0]) + r).ceil() as usize).min(mask.width - 1);
     let y1 = ((a[1].max(b[1]) + r).ceil() as usize).min(mask.height - 1);
-    let d = [b[0] - a[0], b[1] - a[1]];
-    let len2 = d[0] * d[0] + d[1] * d[1];
     for y in y0..=y1 {
         for x in x0..=x1 {
-            let p = [x as f64 - a[0], y as f64 - a[1]];
-            let t = if len2 > 0.0 {
-                ((p[0] * d[0] + p[1] * d[1]) / len2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let q = [p[0] - t * d[0], p[1] - t * d[1]];
-            if q[0] * q[0] + q[1] * q[1] <= r * r {
+            if squared_distance_to_segment([x as f64, y as f64], a, b) <= r * r {
                 mask.set(x, y, true);
             }
         }
@@ -475,19 +467,7 @@ mod tests {
                 }
             }
         }
-        let skeleton = thin(&mask);
-        let ends = (0..mask.height)
-            .flat_map(|y| (0..mask.width).map(move |x| (x, y)))
-            .filter(|&(x, y)| {
-                let neighbours = (x.saturating_sub(1)..=x + 1)
-                    .flat_map(|nx| (y.saturating_sub(1)..=y + 1).map(move |ny| (nx, ny)))
-                    .filter(|&(nx, ny)| {
-                        (nx, ny) != (x, y) && skeleton.get_padded(nx as isize, ny as isize)
-                    })
-                    .count();
-                skeleton.get(x, y) && neighbours == 1
-            })
-            .count();
+        let ends = crate::detector::endpoints::endpoints(&thin(&mask)).len();
         assert_eq!(ends, 6, "two forked tips and the two outer ends");
         assert_eq!(bridged(mask), (1, 1));
     }

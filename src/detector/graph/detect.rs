@@ -127,16 +127,18 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
             grey.as_ref(),
             &params,
         );
-        let (kept, mut dropped): (Vec<_>, Vec<_>) = found
+        let (sized, mut dropped): (Vec<_>, Vec<_>) = found
             .into_iter()
             .partition(|f| is_fiber_sized(f, min_length_px, min_width_px, &params));
-        let endless: Vec<bool> = kept.iter().map(|f| is_endless_line(f, &kept)).collect();
-        let (kept, lines): (Vec<_>, Vec<_>) = kept
-            .into_iter()
-            .zip(endless)
-            .partition(|(_, endless)| !endless);
-        let kept: Vec<super::GraphFiber> = kept.into_iter().map(|(f, _)| f).collect();
-        dropped.extend(lines.into_iter().map(|(f, _)| f));
+        let endless: Vec<bool> = sized.iter().map(|f| is_endless_line(f, &sized)).collect();
+        let mut kept = Vec::with_capacity(sized.len());
+        for (strand, endless) in sized.into_iter().zip(endless) {
+            if endless {
+                dropped.push(strand);
+            } else {
+                kept.push(strand);
+            }
+        }
         // A tangle needs two fibers that touch: a fiber that only lines or fines cross or touch
         // is isolated (two fibers a meniscus line joins are two isolated fibers), and those
         // are in its grippers' way only where they come near.
@@ -149,17 +151,19 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
                         .any(|(j, other)| j != i && touch(&kept[i], other))
             })
             .collect();
-        let strands: Vec<super::GraphFiber> = kept.iter().chain(&dropped).cloned().collect();
-        for (i, mut graph_fiber) in kept.into_iter().enumerate() {
-            if alone[i] {
-                let beside: Vec<super::GraphFiber> = strands
-                    .iter()
-                    .enumerate()
-                    .filter(|&(j, _)| j != i)
-                    .map(|(_, s)| s.clone())
-                    .collect();
-                graph_fiber.untangle(&beside, params.clearance_radius_px);
+        for (i, alone) in alone.into_iter().enumerate() {
+            if !alone {
+                continue;
             }
+            let (before, rest) = kept.split_at_mut(i);
+            let Some((graph_fiber, after)) = rest.split_first_mut() else {
+                continue;
+            };
+            let beside: Vec<&super::GraphFiber> =
+                before.iter().chain(after.iter()).chain(&dropped).collect();
+            graph_fiber.untangle(&beside, params.clearance_radius_px);
+        }
+        for graph_fiber in kept {
             let mut fiber = Fiber {
                 id: fibers.len() as u32,
                 pixel_count: info.pixel_count,

@@ -64,7 +64,7 @@ impl GraphFiber {
     /// judged as an isolated fiber's, with `beside` as objects the clearance circle of
     /// `clearance_radius` px must keep clear of: the circle leaves out the fiber's own
     /// component, which they are part of.
-    pub fn untangle(&mut self, beside: &[GraphFiber], clearance_radius: f64) {
+    pub fn untangle(&mut self, beside: &[&GraphFiber], clearance_radius: f64) {
         self.flags
             .retain(|f| !matches!(f, FiberFlag::Entangled | FiberFlag::Crossing));
         self.judge_grasps(|g| {
@@ -661,7 +661,7 @@ pub(crate) fn upper_median(mut values: Vec<f64>) -> Option<f64> {
 const MAX_CUT_FACE_WIDTHS: f64 = 4.0;
 
 /// Squared distance from `p` to the segment from `a` to `b`.
-fn squared_distance_to_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+pub(crate) fn squared_distance_to_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     let d = [b[0] - a[0], b[1] - a[1]];
     let length2 = d[0] * d[0] + d[1] * d[1];
     let t = if length2 > 0.0 {
