@@ -63,6 +63,29 @@ pub struct FiberMeasurements {
     pub kinks: usize,
 }
 
+impl FiberMeasurements {
+    /// Median of the width profile, or the mean width when there is no profile: the width of
+    /// most of the fiber, which a stretch where it runs through a blob does not move.
+    ///
+    /// ```
+    /// use fiber_ends::detector::FiberMeasurements;
+    /// let m = FiberMeasurements {
+    ///     mean_width_px: 16.0,
+    ///     width_profile_px: vec![4.0, 5.0, 4.0, 60.0, 5.0],
+    ///     ..FiberMeasurements::default()
+    /// };
+    /// assert_eq!(m.median_width_px(), 5.0);
+    /// ```
+    pub fn median_width_px(&self) -> f64 {
+        let mut widths = self.width_profile_px.clone();
+        if widths.is_empty() {
+            return self.mean_width_px;
+        }
+        widths.sort_by(f64::total_cmp);
+        widths[widths.len() / 2]
+    }
+}
+
 /// One detected fiber (one kept connected component).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Fiber {

@@ -130,10 +130,14 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
         let (sized, mut dropped): (Vec<_>, Vec<_>) = found
             .into_iter()
             .partition(|f| is_fiber_sized(f, min_length_px, min_width_px, &params));
-        let endless: Vec<bool> = sized.iter().map(|f| is_endless_line(f, &sized)).collect();
+        let joining_line_width_px = config.graph.joining_line_width_px(config.meters_per_pixel);
+        let lines: Vec<bool> = sized
+            .iter()
+            .map(|f| is_line_on_fibers(f, &sized, joining_line_width_px))
+            .collect();
         let mut kept = Vec::with_capacity(sized.len());
-        for (strand, endless) in sized.into_iter().zip(endless) {
-            if endless {
+        for (strand, line) in sized.into_iter().zip(lines) {
+            if line {
                 dropped.push(strand);
             } else {
                 kept.push(strand);
@@ -280,25 +284,70 @@ fn is_fiber_sized(
 /// border to border is a line.
 pub const ENDLESS_LINE_WIDTH_SHARE: f64 = 0.75;
 
+/// Share of the width of every fiber it crosses or touches under which a strand narrower than
+/// a joining line (`joining_line_width_um`) is a line lying on them: at that contrast the
+/// fiber's mask is as wide as the fiber, and a fiber's would be too.
+pub const LINE_ON_FIBER_WIDTH_SHARE: f64 = 0.3;
+
+/// Share of a fiber's width under which a strand with both ends on that fiber is an arc of a
+/// rim lying across it.
+pub const ARC_ON_FIBER_WIDTH_SHARE: f64 = 0.5;
+
 /// Whether `strand`, one of the `strands` of a resolved crossing, is a line (the edge of a
-/// water film) rather than a fiber: it runs through the fibers it crosses from the image border
-/// to the image border, with no end inside the frame, and it is narrower than
-/// [`ENDLESS_LINE_WIDTH_SHARE`] of every strand it touches. A meniscus has no ends: it runs on
-/// out of the frame or closes on itself (closed rings are no fibers anyway), and where it
-/// crosses a fiber the crossing pairs its arms through the fiber. A fiber cut by the border at
-/// both ends would offer no end to grasp either; one that comes in from the border and rests
-/// on another keeps its end there, and the two stay a tangle.
-fn is_endless_line(strand: &super::GraphFiber, strands: &[super::GraphFiber]) -> bool {
-    if strand.border_ends != [true, true] || !strand.flags.contains(&FiberFlag::Crossing) {
-        return false;
-    }
-    let width = strand.measurements.mean_width_px;
-    let mut touched = strands
+/// water film or a droplet) rather than a fiber. Three shapes give a line away, each against
+/// the strands it touches:
+/// - it runs through them from the image border to the image border, with no end inside the
+///   frame, and is narrower than [`ENDLESS_LINE_WIDTH_SHARE`] of every one. A meniscus has no
+///   ends: it runs on out of the frame or closes on itself (closed rings are no fibers anyway),
+///   and where it crosses a fiber the crossing pairs its arms through the fiber. A fiber cut by
+///   the border at both ends would offer no end to grasp either; one that comes in from the
+///   border and rests on another keeps its end there, and the two stay a tangle;
+/// - it is narrower than `joining_line_width_px` and than [`LINE_ON_FIBER_WIDTH_SHARE`] of
+///   every one: what the line cutting left of a rim where it crosses a fiber;
+/// - both its ends lie on one of them, and it is narrower than [`ARC_ON_FIBER_WIDTH_SHARE`] of
+///   that one: a droplet's rim that crosses a fiber twice. A thin fiber would have to bend
+///   back to rest both tips on the same fiber.
+fn is_line_on_fibers(
+    strand: &super::GraphFiber,
+    strands: &[super::GraphFiber],
+    joining_line_width_px: f64,
+) -> bool {
+    // Median widths: a line that runs through a droplet is as wide as the droplet there.
+    let width = strand.measurements.median_width_px();
+    let touched: Vec<&super::GraphFiber> = strands
         .iter()
         .filter(|other| !std::ptr::eq(*other, strand) && touch(strand, other))
-        .peekable();
-    touched.peek().is_some()
-        && touched.all(|other| width < ENDLESS_LINE_WIDTH_SHARE * other.measurements.mean_width_px)
+        .collect();
+    if touched.is_empty() {
+        return false;
+    }
+    let narrower_than_all = |share: f64| {
+        touched
+            .iter()
+            .all(|other| width < share * other.measurements.median_width_px())
+    };
+    let endless = strand.border_ends == [true, true]
+        && strand.flags.contains(&FiberFlag::Crossing)
+        && narrower_than_all(ENDLESS_LINE_WIDTH_SHARE);
+    let thin_line = width < joining_line_width_px && narrower_than_all(LINE_ON_FIBER_WIDTH_SHARE);
+    let arc = touched.iter().any(|other| {
+        width < ARC_ON_FIBER_WIDTH_SHARE * other.measurements.median_width_px()
+            && strand
+                .skeleton_ends_px
+                .iter()
+                .all(|&end| lies_on(end, width, other))
+    });
+    endless || thin_line || arc
+}
+
+/// Whether the centreline pixel `end` of a strand `width` px wide lies on `fiber`: within half
+/// their widths and a pixel of its centreline, as [`touch`] has it.
+fn lies_on(end: [usize; 2], width: f64, fiber: &super::GraphFiber) -> bool {
+    let reach = 0.5 * (width + fiber.measurements.mean_width_px) + 1.0;
+    fiber
+        .centreline_px
+        .iter()
+        .any(|p| (p[0] as f64 - end[0] as f64).hypot(p[1] as f64 - end[1] as f64) <= reach)
 }
 
 /// Whether the centrelines of two fibers of one component come within half their widths and a
@@ -429,7 +478,15 @@ mod tests {
 
     /// A 300 x 200 image, level 60 where `dark(x, y)` and 220 elsewhere.
     fn dark_lines_on_light(dark: impl Fn(usize, usize) -> bool) -> GrayImage {
-        let (w, h) = (300, 200);
+        dark_lines_on_light_sized(300, 200, dark)
+    }
+
+    /// A `w` x `h` image, level 60 where `dark(x, y)` and 220 elsewhere.
+    fn dark_lines_on_light_sized(
+        w: usize,
+        h: usize,
+        dark: impl Fn(usize, usize) -> bool,
+    ) -> GrayImage {
         let pixels = (0..w * h)
             .map(|i| if dark(i % w, i / w) { 60 } else { 220 })
             .collect();
@@ -665,6 +722,87 @@ mod tests {
             );
             assert!(spans_columns_40_to_260(fiber), "{:?}", fiber.endpoints_px);
         }
+    }
+
+    #[test]
+    fn a_thin_line_lying_on_a_much_wider_fiber_is_no_fiber() {
+        // At 2 µm/px: a fiber `fiber_width` px wide along row 200 from x = 40 to x = 260,
+        // crossed at 76 degrees by a line `line_width` px wide and 390 px (780 µm) long whose
+        // ends lie in the open, so the mask's line cutting, which keeps pieces with a free end,
+        // leaves it, and whose arms are too long to be pruned as fibrils.
+        let scene = |fiber_width: usize, line_width: usize| {
+            dark_lines_on_light_sized(300, 400, move |x, y| {
+                let fiber = (200 - fiber_width / 2..200 + fiber_width / 2).contains(&y)
+                    && (40..260).contains(&x);
+                let line =
+                    (100 + y / 4..100 + line_width + y / 4).contains(&x) && (5..395).contains(&y);
+                fiber || line
+            })
+        };
+        let config = at_two_micrometres(Default::default());
+        // 10 µm on a fiber of 40 µm: a rim's remnant. One fiber, neither entangled nor crossing.
+        let d = detect_graph(&scene(20, 5), &config);
+        assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
+        assert!(spans_columns_40_to_260(&d.fibers[0]));
+        assert!(!d.fibers[0].flags.contains(&FiberFlag::Entangled));
+        assert!(!d.fibers[0].flags.contains(&FiberFlag::Crossing));
+        // As wide as the thinnest fibers' masks (14 µm) it may be one: a tangle of two.
+        let d = detect_graph(&scene(20, 8), &config);
+        assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
+        assert!(all_entangled(&d));
+        // On a fiber of 28 µm, 10 µm is no line by its width alone.
+        let d = detect_graph(&scene(14, 5), &config);
+        assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
+        assert!(all_entangled(&d));
+    }
+
+    #[test]
+    fn a_rim_arc_with_both_ends_on_a_much_wider_fiber_is_no_fiber() {
+        // At 2 µm/px: a fiber `fiber_width` px wide along row 150 from x = 30 to x = 270,
+        // crossed twice by a droplet's rim 7 px wide (14 µm, wider than any line the mask's
+        // line cutting takes) and 120 px across, centred 30 px below the fiber's axis. The
+        // crossings pair the fiber through and leave the rim's larger arc, ends on the fiber.
+        let scene = |fiber_width: f64| {
+            dark_lines_on_light_sized(300, 300, move |x, y| {
+                let (x, y) = (x as f64, y as f64);
+                let fiber = (y - 150.0).abs() < fiber_width / 2.0 && (30.0..270.0).contains(&x);
+                let r = (x - 150.0).hypot(y - 180.0);
+                fiber || (r - 60.0).abs() < 3.5
+            })
+        };
+        let config = at_two_micrometres(Default::default());
+        let d = detect_graph(&scene(20.0), &config);
+        assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
+        let fiber = &d.fibers[0];
+        let mut xs: Vec<f64> = fiber.endpoints_px.iter().map(|e| e[0]).collect();
+        xs.sort_by(f64::total_cmp);
+        assert!(
+            (xs[0] - 29.5).abs() < 2.0 && (xs[1] - 269.5).abs() < 2.0,
+            "{xs:?}"
+        );
+        assert!(!fiber.flags.contains(&FiberFlag::Entangled));
+        // Over half as wide as the fiber the arc may be a fiber bent back onto it: a tangle.
+        let d = detect_graph(&scene(10.0), &config);
+        assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
+        assert!(all_entangled(&d));
+    }
+
+    #[test]
+    fn a_meniscus_line_through_a_droplet_is_still_a_line() {
+        // At 2 µm/px: a fiber 20 px wide (40 µm) from x = 40 to x = 260, crossed at 76 degrees
+        // by a line 7 px wide (14 µm) from the top edge to the bottom edge that runs through a
+        // dark droplet 90 px across on its way down. Its mean width is the droplet's as much as
+        // its own; most of it is as narrow as a line.
+        let image = dark_lines_on_light_sized(300, 300, |x, y| {
+            let fiber = (90..110).contains(&y) && (40..260).contains(&x);
+            let line = (100 + y / 4..107 + y / 4).contains(&x);
+            let droplet = (x as f64 - 157.0).hypot(y as f64 - 230.0) < 45.0;
+            fiber || line || droplet
+        });
+        let d = detect_graph(&image, &at_two_micrometres(Default::default()));
+        assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
+        assert!(spans_columns_40_to_260(&d.fibers[0]));
+        assert!(!d.fibers[0].flags.contains(&FiberFlag::Entangled));
     }
 
     /// A fiber along `lower_rows` (columns 30..270, transmittance `lower`) and another along
