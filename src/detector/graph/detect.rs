@@ -285,8 +285,9 @@ fn is_fiber_sized(
 pub const ENDLESS_LINE_WIDTH_SHARE: f64 = 0.75;
 
 /// Share of the width of every fiber it crosses or touches under which a strand narrower than
-/// a joining line (`joining_line_width_um`) is a line lying on them: at that contrast the
-/// fiber's mask is as wide as the fiber, and a fiber's would be too.
+/// a joining line (`joining_line_width_um`) is a line lying on them, not a thin fiber: the
+/// image shows the fibers it touches at their width, and would show a fiber, 16 µm at the
+/// thinnest, wider than that.
 pub const LINE_ON_FIBER_WIDTH_SHARE: f64 = 0.3;
 
 /// Share of a fiber's width under which a strand with both ends on that fiber is an arc of a
@@ -374,10 +375,11 @@ fn touch(a: &super::GraphFiber, b: &super::GraphFiber) -> bool {
     })
 }
 
-/// Whether `fiber` is narrower on average than the narrowest fiber (`min_width_px`): a line
-/// (meniscus edge, droplet rim, scratch), also where it crosses a fiber.
+/// Whether `fiber` is narrower than the narrowest fiber (`min_width_px`) over most of its
+/// length (its median width): a line (meniscus edge, droplet rim, scratch), also where it
+/// crosses a fiber or runs through a blob.
 fn is_line(fiber: &super::GraphFiber, min_width_px: f64) -> bool {
-    fiber.measurements.mean_width_px < min_width_px
+    fiber.measurements.median_width_px() < min_width_px
 }
 
 #[cfg(test)]
@@ -474,6 +476,30 @@ mod tests {
         assert_eq!(detect_graph(&image, &at(None)).fibers.len(), 1);
         assert_eq!(detect_graph(&image, &at(Some(2e-6))).fibers.len(), 1);
         assert_eq!(detect_graph(&image, &at(Some(1e-6))).fibers.len(), 0);
+    }
+
+    #[test]
+    fn a_line_with_a_blob_on_it_is_still_a_line() {
+        // At 2 µm/px, with the mask's line cutting off: a line `width` px wide and 240 px long
+        // with a blob 40 px across stuck on it halfway, which doubles its mean width and leaves
+        // its median at the line's.
+        let scene = |width: usize| {
+            dark_lines_on_light(move |x, y| {
+                let line = (100..100 + width).contains(&y) && (30..270).contains(&x);
+                let blob = (x as f64 - 150.0).hypot(y as f64 - 100.0) < 20.0;
+                line || blob
+            })
+        };
+        let config = at_two_micrometres(crate::detector::GraphParams {
+            line_width_um: 0.0,
+            joining_line_width_um: 0.0,
+            ..Default::default()
+        });
+        // 2 px is 4 µm, under the 6 µm of the narrowest fiber.
+        let d = detect_graph(&scene(2), &config);
+        assert!(d.fibers.is_empty(), "{:?}", d.fibers);
+        // 5 px, 10 µm, is a thin fiber.
+        assert_eq!(detect_graph(&scene(5), &config).fibers.len(), 1);
     }
 
     /// A 300 x 200 image, level 60 where `dark(x, y)` and 220 elsewhere.
