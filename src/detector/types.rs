@@ -77,12 +77,8 @@ impl FiberMeasurements {
     /// assert_eq!(m.median_width_px(), 5.0);
     /// ```
     pub fn median_width_px(&self) -> f64 {
-        let mut widths = self.width_profile_px.clone();
-        if widths.is_empty() {
-            return self.mean_width_px;
-        }
-        widths.sort_by(f64::total_cmp);
-        widths[widths.len() / 2]
+        crate::detector::graph::upper_median(self.width_profile_px.clone())
+            .unwrap_or(self.mean_width_px)
     }
 }
 

@@ -131,29 +131,44 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
             .into_iter()
             .partition(|f| is_fiber_sized(f, min_length_px, min_width_px, &params));
         let joining_line_width_px = config.graph.joining_line_width_px(config.meters_per_pixel);
-        let lines: Vec<bool> = sized
+        // Which strands cross or touch which, for the line rules and the tangle alike.
+        let touching: Vec<Vec<bool>> = (0..sized.len())
+            .map(|i| {
+                (0..sized.len())
+                    .map(|j| j != i && touch(&sized[i], &sized[j]))
+                    .collect()
+            })
+            .collect();
+        let widths: Vec<f64> = sized
             .iter()
-            .map(|f| is_line_on_fibers(f, &sized, joining_line_width_px))
+            .map(|f| f.measurements.median_width_px())
+            .collect();
+        let lines: Vec<bool> = (0..sized.len())
+            .map(|i| {
+                let touched: Vec<(&super::GraphFiber, f64)> = (0..sized.len())
+                    .filter(|&j| touching[i][j])
+                    .map(|j| (&sized[j], widths[j]))
+                    .collect();
+                is_line_on_fibers(&sized[i], widths[i], &touched, joining_line_width_px)
+            })
             .collect();
         let mut kept = Vec::with_capacity(sized.len());
-        for (strand, line) in sized.into_iter().zip(lines) {
+        // Where each kept strand was among `sized`.
+        let mut kept_at = Vec::with_capacity(sized.len());
+        for (i, (strand, line)) in sized.into_iter().zip(lines).enumerate() {
             if line {
                 dropped.push(strand);
             } else {
                 kept.push(strand);
+                kept_at.push(i);
             }
         }
         // A tangle needs two fibers that touch: a fiber that only lines or fines cross or touch
         // is isolated (two fibers a meniscus line joins are two isolated fibers), and those
         // are in its grippers' way only where they come near.
-        let alone: Vec<bool> = (0..kept.len())
-            .map(|i| {
-                kept.len() + dropped.len() > 1
-                    && !kept
-                        .iter()
-                        .enumerate()
-                        .any(|(j, other)| j != i && touch(&kept[i], other))
-            })
+        let alone: Vec<bool> = kept_at
+            .iter()
+            .map(|&i| kept.len() + dropped.len() > 1 && !kept_at.iter().any(|&j| touching[i][j]))
             .collect();
         for (i, alone) in alone.into_iter().enumerate() {
             if !alone {
@@ -294,9 +309,10 @@ pub const LINE_ON_FIBER_WIDTH_SHARE: f64 = 0.3;
 /// rim lying across it.
 pub const ARC_ON_FIBER_WIDTH_SHARE: f64 = 0.5;
 
-/// Whether `strand`, one of the `strands` of a resolved crossing, is a line (the edge of a
-/// water film or a droplet) rather than a fiber. Three shapes give a line away, each against
-/// the strands it touches:
+/// Whether `strand`, `width` px wide (its median width), one of the strands of a resolved
+/// crossing, is a line (the edge of a water film or a droplet) rather than a fiber, by the
+/// strands it crosses or touches, `touched`, each with its median width. Median widths: a line
+/// that runs through a droplet is as wide as the droplet there. Three shapes give a line away:
 /// - it runs through them from the image border to the image border, with no end inside the
 ///   frame, and is narrower than [`ENDLESS_LINE_WIDTH_SHARE`] of every one. A meniscus has no
 ///   ends: it runs on out of the frame or closes on itself (closed rings are no fibers anyway),
@@ -310,29 +326,20 @@ pub const ARC_ON_FIBER_WIDTH_SHARE: f64 = 0.5;
 ///   back to rest both tips on the same fiber.
 fn is_line_on_fibers(
     strand: &super::GraphFiber,
-    strands: &[super::GraphFiber],
+    width: f64,
+    touched: &[(&super::GraphFiber, f64)],
     joining_line_width_px: f64,
 ) -> bool {
-    // Median widths: a line that runs through a droplet is as wide as the droplet there.
-    let width = strand.measurements.median_width_px();
-    let touched: Vec<&super::GraphFiber> = strands
-        .iter()
-        .filter(|other| !std::ptr::eq(*other, strand) && touch(strand, other))
-        .collect();
     if touched.is_empty() {
         return false;
     }
-    let narrower_than_all = |share: f64| {
-        touched
-            .iter()
-            .all(|other| width < share * other.measurements.median_width_px())
-    };
+    let narrower_than_all = |share: f64| touched.iter().all(|&(_, other)| width < share * other);
     let endless = strand.border_ends == [true, true]
         && strand.flags.contains(&FiberFlag::Crossing)
         && narrower_than_all(ENDLESS_LINE_WIDTH_SHARE);
     let thin_line = width < joining_line_width_px && narrower_than_all(LINE_ON_FIBER_WIDTH_SHARE);
-    let arc = touched.iter().any(|other| {
-        width < ARC_ON_FIBER_WIDTH_SHARE * other.measurements.median_width_px()
+    let arc = touched.iter().any(|&(other, other_width)| {
+        width < ARC_ON_FIBER_WIDTH_SHARE * other_width
             && strand
                 .skeleton_ends_px
                 .iter()
@@ -537,12 +544,19 @@ mod tests {
                 .all(|f| f.flags.contains(&FiberFlag::Entangled))
     }
 
-    /// Whether `fiber` ends at the left and right edges (x = 39.5 and 259.5) of the fibers
-    /// the line scenes below lay from x = 40 to x = 260.
-    fn spans_columns_40_to_260(fiber: &Fiber) -> bool {
+    /// Whether `fiber` ends within 2 px of the left and right edges (x = first - 0.5 and
+    /// last - 0.5) of a fiber laid over columns `first..last`.
+    fn spans_columns(fiber: &Fiber, first: usize, last: usize) -> bool {
         let mut xs: Vec<f64> = fiber.endpoints_px.iter().map(|e| e[0]).collect();
         xs.sort_by(f64::total_cmp);
-        xs.len() == 2 && (xs[0] - 39.5).abs() < 2.0 && (xs[1] - 259.5).abs() < 2.0
+        let edges = [first as f64 - 0.5, last as f64 - 0.5];
+        xs.len() == 2 && (xs[0] - edges[0]).abs() < 2.0 && (xs[1] - edges[1]).abs() < 2.0
+    }
+
+    /// Whether `fiber` ends at the left and right edges of the fibers the line scenes below lay
+    /// from x = 40 to x = 260.
+    fn spans_columns_40_to_260(fiber: &Fiber) -> bool {
+        spans_columns(fiber, 40, 260)
     }
 
     #[test]
@@ -800,12 +814,7 @@ mod tests {
         let d = detect_graph(&scene(20.0), &config);
         assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
         let fiber = &d.fibers[0];
-        let mut xs: Vec<f64> = fiber.endpoints_px.iter().map(|e| e[0]).collect();
-        xs.sort_by(f64::total_cmp);
-        assert!(
-            (xs[0] - 29.5).abs() < 2.0 && (xs[1] - 269.5).abs() < 2.0,
-            "{xs:?}"
-        );
+        assert!(spans_columns(fiber, 30, 270), "{:?}", fiber.endpoints_px);
         assert!(!fiber.flags.contains(&FiberFlag::Entangled));
         // Over half as wide as the fiber the arc may be a fiber bent back onto it: a tangle.
         let d = detect_graph(&scene(10.0), &config);
