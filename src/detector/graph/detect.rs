@@ -3,6 +3,7 @@
 //! sections after it). Selected by `method: graph`.
 
 use super::bridge::bridge_cracks;
+use super::edge::{ground_beside, is_edge_ground};
 use super::faint_tip::{GreyLevels, BODY_SHARE, SMOOTHED_BODY_SHARE};
 use super::holes::{fill_narrow_holes, widest_hole_px};
 use super::segment::segment_graph;
@@ -89,6 +90,8 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
             .or(l.glare_free.as_ref())
             .or(l.corrected.as_ref())
     });
+    // The ground beside a strand is judged with the glare left in too: the glare removal takes
+    // a droplet's lens light off with the glints'.
     let gap_grey = grey_in(|l| l.smoothed.as_ref().or(l.corrected.as_ref()));
     let mut skeleton = thin(&segmentation.mask);
     if config.graph.bridge_cracks {
@@ -127,10 +130,16 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
             grey.as_ref(),
             &params,
         );
-        let (sized, mut dropped): (Vec<_>, Vec<_>) = found
-            .into_iter()
-            .partition(|f| is_fiber_sized(f, min_length_px, min_width_px, &params));
         let joining_line_width_px = config.graph.joining_line_width_px(config.meters_per_pixel);
+        let (sized, mut dropped): (Vec<_>, Vec<_>) = found.into_iter().partition(|f| {
+            is_fiber_sized(f, min_length_px, min_width_px, &params)
+                && !is_edge(
+                    f,
+                    joining_line_width_px,
+                    gap_grey.as_ref(),
+                    &segmentation.mask,
+                )
+        });
         // Which strands cross or touch which, for the line rules and the tangle alike.
         let touching: Vec<Vec<bool>> = (0..sized.len())
             .map(|i| {
@@ -380,6 +389,24 @@ fn touch(a: &super::GraphFiber, b: &super::GraphFiber) -> bool {
             })
         })
     })
+}
+
+/// Whether `strand`, narrower than a joining line (`joining_line_width_px`, 0 without a
+/// scale) over most of its length, lies between lighter and darker ground: the rim of a
+/// droplet or the edge of a water film ([`edge`](super::edge)), judged in `grey`'s image
+/// beside the objects of `mask`.
+fn is_edge(
+    strand: &super::GraphFiber,
+    joining_line_width_px: f64,
+    grey: Option<&GreyLevels>,
+    mask: &Mask,
+) -> bool {
+    let width = strand.measurements.median_width_px();
+    let Some(grey) = grey.filter(|_| width < joining_line_width_px) else {
+        return false;
+    };
+    ground_beside(&strand.centreline_px, width, grey, mask)
+        .is_some_and(|ground| is_edge_ground(ground, grey))
 }
 
 /// Whether `fiber` is narrower than the narrowest fiber (`min_width_px`) over most of its
@@ -820,6 +847,44 @@ mod tests {
         let d = detect_graph(&scene(10.0), &config);
         assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
         assert!(all_entangled(&d));
+    }
+
+    #[test]
+    fn a_broken_rim_around_a_lighter_droplet_is_no_fiber() {
+        // At 2 µm/px: a ring 4 px wide (8 µm, thinner than a joining line) of radius 45 around
+        // (100, 100), broken over 24 degrees so that it is an open strand, on ground `inside`
+        // within it and 220 outside.
+        let scene = |inside: u8| {
+            let (w, h) = (200, 200);
+            let pixels = (0..w * h)
+                .map(|i| {
+                    let (x, y) = ((i % w) as f64 - 100.0, (i / w) as f64 - 100.0);
+                    let r = x.hypot(y);
+                    let in_gap = y.atan2(x).abs() < 12f64.to_radians();
+                    if (r - 45.0).abs() < 2.0 && !in_gap {
+                        60
+                    } else if r < 45.0 {
+                        inside
+                    } else {
+                        220
+                    }
+                })
+                .collect();
+            GrayImage::from_u8(w, h, pixels).unwrap()
+        };
+        let config = at_two_micrometres(Default::default());
+        // A droplet is a lens, lighter than the background within its dark rim.
+        let d = detect_graph(&scene(235), &config);
+        assert!(d.fibers.is_empty(), "{:?}", d.fibers);
+        // The same arc on even ground is a thin fiber curled nearly into a ring.
+        let d = detect_graph(&scene(220), &config);
+        assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
+        // Without a scale no strand is judged a line, by its ground or otherwise.
+        let unscaled = DetectorConfig {
+            meters_per_pixel: None,
+            ..config
+        };
+        assert_eq!(detect_graph(&scene(235), &unscaled).fibers.len(), 1);
     }
 
     #[test]

@@ -6,6 +6,7 @@ pub mod box_blur;
 pub mod bridge;
 pub mod detect;
 pub mod distance;
+pub mod edge;
 pub mod entangle;
 pub mod faint_tip;
 pub mod geodesic;
