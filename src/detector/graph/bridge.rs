@@ -6,7 +6,10 @@
 //! wide separated by a gap `g` have skeleton ends about `w + g` apart, on one line, pointing at
 //! each other; across a crack running obliquely along the fiber they point past each other, side
 //! by side within a width. Two different fibers that merely end near each other rarely do
-//! either.
+//! either. Which way an end points is measured over two lengths of its centreline
+//! ([`DIRECTION_STEPS`] and [`FAR_DIRECTION_STEPS`]): the short one follows a curved fiber, the
+//! long one sees past a tip that a glint's imprint has bent off the axis, and two ends are
+//! judged by either.
 //!
 //! A gap may also be wider than a crack where the image shows why the mask is broken there: a
 //! specular glint on the water over a wet fiber outshines it, or lifts it above the threshold
@@ -33,7 +36,9 @@ const HIDDEN_SHARE: f64 = 0.8;
 /// Largest angle between an end's outward direction and the line to the other end, degrees.
 pub const MAX_ANGLE_DEG: f64 = 30.0;
 /// Centreline length over which an end's direction is measured, px.
-const DIRECTION_STEPS: usize = 12;
+pub const DIRECTION_STEPS: usize = 12;
+/// Longer centreline length over which it is measured again, px.
+pub const FAR_DIRECTION_STEPS: usize = 20;
 /// More ends than this (a noise-ridden mask) are not searched for pairs.
 const MAX_ENDS: usize = 4000;
 
@@ -44,6 +49,9 @@ const MAX_ENDS: usize = 4000;
 struct End {
     at: [f64; 2],
     outward: [f64; 2],
+    /// The outward direction over [`FAR_DIRECTION_STEPS`]: past a tip's last pixels, which a
+    /// glint's hollow or the thinning of a round tip bends off the fiber's axis.
+    far_outward: [f64; 2],
     width: f64,
     label: u32,
     arms: [usize; 2],
@@ -97,26 +105,32 @@ pub fn bridge_cracks(
             if dist < 1e-9 || !crack && (grey.is_none() || dist > narrower + MAX_HIDDEN_GAP_PX) {
                 continue;
             }
-            let opposed = -(a.outward[0] * b.outward[0] + a.outward[1] * b.outward[1]);
-            if opposed < cos_max {
-                continue;
-            }
             let line = [d[0] / dist, d[1] / dist];
-            let facing_a = a.outward[0] * line[0] + a.outward[1] * line[1];
-            let facing_b = -(b.outward[0] * line[0] + b.outward[1] * line[1]);
-            // A crack running obliquely along the fiber leaves the two skeleton ends side by
-            // side, or even past each other, each on the axis of its own part of the split
-            // fiber, rather than facing: still one fiber when they lie within a width of each
-            // other across the axis and overlap by less than a width.
-            let axis = {
-                let m = [a.outward[0] - b.outward[0], a.outward[1] - b.outward[1]];
-                let n = (m[0] * m[0] + m[1] * m[1]).sqrt();
-                [m[0] / n, m[1] / n]
+            let aligned_by = |ao: [f64; 2], bo: [f64; 2]| {
+                let opposed = -(ao[0] * bo[0] + ao[1] * bo[1]);
+                if opposed < cos_max {
+                    return false;
+                }
+                let facing_a = ao[0] * line[0] + ao[1] * line[1];
+                let facing_b = -(bo[0] * line[0] + bo[1] * line[1]);
+                // A crack running obliquely along the fiber leaves the two skeleton ends side
+                // by side, or even past each other, each on the axis of its own part of the
+                // split fiber, rather than facing: still one fiber when they lie within a width
+                // of each other across the axis and overlap by less than a width.
+                let axis = {
+                    let m = [ao[0] - bo[0], ao[1] - bo[1]];
+                    let n = (m[0] * m[0] + m[1] * m[1]).sqrt();
+                    [m[0] / n, m[1] / n]
+                };
+                let along = d[0] * axis[0] + d[1] * axis[1];
+                let across = (d[0] * axis[1] - d[1] * axis[0]).abs();
+                let side_by_side = across <= narrower && along > -narrower;
+                (facing_a >= cos_max && facing_b >= cos_max) || side_by_side
             };
-            let along = d[0] * axis[0] + d[1] * axis[1];
-            let across = (d[0] * axis[1] - d[1] * axis[0]).abs();
-            let side_by_side = across <= narrower && along > -narrower;
-            let aligned = (facing_a >= cos_max && facing_b >= cos_max) || side_by_side;
+            // A curved fiber's ends face each other over a short baseline, a glint-hollowed
+            // tip's over a long one.
+            let aligned =
+                aligned_by(a.outward, b.outward) || aligned_by(a.far_outward, b.far_outward);
             let hidden = || grey.is_some_and(|g| gap_is_hidden(g, mask, a.at, b.at, narrower));
             if aligned && (crack || hidden()) {
                 pairs.push((dist, i, j));
@@ -179,9 +193,10 @@ fn gap_is_hidden(grey: &GreyLevels, mask: &Mask, a: [f64; 2], b: [f64; 2], flank
     gap > 0 && hidden as f64 >= HIDDEN_SHARE * gap as f64
 }
 
-/// Every skeleton pixel with exactly one skeleton neighbour, with its outward direction (from
-/// the pixel [`DIRECTION_STEPS`] along the centreline towards the end) and the object's width
-/// across the centreline there. A forked end, two short arms out of one junction (thinning
+/// Every skeleton pixel with exactly one skeleton neighbour, with its outward directions (from
+/// the pixels [`DIRECTION_STEPS`] and [`FAR_DIRECTION_STEPS`] along the centreline towards the
+/// end, or from where a junction or the skeleton's end stops the walk) and the object's width
+/// across the centreline at the first. A forked end, two short arms out of one junction (thinning
 /// splits a tip that a glint or a notch hollows), is also one end between the arms' ends,
 /// pointing the way of both: each arm alone points off the fiber's axis. Either the arms or
 /// the fork take part in a bridge, not both.
@@ -221,7 +236,8 @@ fn skeleton_ends(mask: &Mask, skeleton: &Mask, labels: &[u32]) -> Vec<End> {
         // Walk inward along the chain of pixels with two neighbours.
         let (mut previous, mut current) = ([x, y], [x, y]);
         let mut junction = None;
-        for _ in 0..DIRECTION_STEPS {
+        let mut far = None;
+        for step in 0..FAR_DIRECTION_STEPS {
             let next: Vec<[usize; 2]> = neighbours(current[0], current[1])
                 .into_iter()
                 .filter(|&p| p != previous && p != current)
@@ -230,20 +246,32 @@ fn skeleton_ends(mask: &Mask, skeleton: &Mask, labels: &[u32]) -> Vec<End> {
                 [only] => {
                     previous = current;
                     current = *only;
+                    if step + 1 == DIRECTION_STEPS {
+                        far = Some(current);
+                    }
                 }
                 [] => break,
                 _ => {
-                    junction = Some(current);
+                    if step < DIRECTION_STEPS {
+                        junction = Some(current);
+                    }
                     break;
                 }
             }
         }
-        let d = [x as f64 - current[0] as f64, y as f64 - current[1] as f64];
-        let len = (d[0] * d[0] + d[1] * d[1]).sqrt();
-        if len < 3.0 {
+        // `current` went on to FAR_DIRECTION_STEPS; the near direction is taken where it was
+        // DIRECTION_STEPS in.
+        let (near, far) = (far.unwrap_or(current), current);
+        let direction_from = |inner: [usize; 2]| {
+            let d = [x as f64 - inner[0] as f64, y as f64 - inner[1] as f64];
+            let len = (d[0] * d[0] + d[1] * d[1]).sqrt();
+            (len >= 3.0).then(|| [d[0] / len, d[1] / len])
+        };
+        let Some(outward) = direction_from(near) else {
             continue;
-        }
-        let outward = [d[0] / len, d[1] / len];
+        };
+        let far_outward = direction_from(far).unwrap_or(outward);
+        let current = near;
         // Across the centreline, a spur standing off a fiber's side would measure the fiber's
         // length; the narrowest chord through the pixel cannot exceed the object's width there
         // by more than the eighth of a turn between the chords allows.
@@ -254,6 +282,7 @@ fn skeleton_ends(mask: &Mask, skeleton: &Mask, labels: &[u32]) -> Vec<End> {
         let end = End {
             at: [x as f64, y as f64],
             outward,
+            far_outward,
             width,
             label: labels[y * w + x],
             arms: [ends.len(); 2],
@@ -304,9 +333,20 @@ fn merge_forks(ends: Vec<(End, Option<[usize; 2]>)>) -> Vec<End> {
         if len < 1e-9 {
             continue;
         }
+        let far_sum = [
+            a.far_outward[0] + b.far_outward[0],
+            a.far_outward[1] + b.far_outward[1],
+        ];
+        let far_len = (far_sum[0] * far_sum[0] + far_sum[1] * far_sum[1]).sqrt();
+        let far_outward = if far_len < 1e-9 {
+            [sum[0] / len, sum[1] / len]
+        } else {
+            [far_sum[0] / far_len, far_sum[1] / far_len]
+        };
         forks.push(End {
             at: [0.5 * (a.at[0] + b.at[0]), 0.5 * (a.at[1] + b.at[1])],
             outward: [sum[0] / len, sum[1] / len],
+            far_outward,
             width: a.width.max(b.width),
             label: a.label,
             arms: [i, k],
@@ -384,6 +424,22 @@ mod tests {
         mask
     }
 
+    /// Clears the pixels of `mask` over `xs` x `ys` where `gone(x, y)`.
+    fn erase(
+        mask: &mut Mask,
+        xs: std::ops::Range<usize>,
+        ys: std::ops::Range<usize>,
+        gone: impl Fn(usize, usize) -> bool,
+    ) {
+        for y in ys {
+            for x in xs.clone() {
+                if gone(x, y) {
+                    mask.set(x, y, false);
+                }
+            }
+        }
+    }
+
     fn bridged(mut mask: Mask) -> (usize, usize) {
         let labels = Components::label(&mask).labels;
         let skeleton = thin(&mask);
@@ -459,16 +515,26 @@ mod tests {
         // about 9 px deep and as wide as the bar at its mouth (a glint's imprint): thinning
         // forks both tips, and the arms splay too far apart for any two of them to face.
         let mut mask = bars(&[(5..46, 10..21), (50..95, 10..21)]);
-        for x in 38..58 {
+        erase(&mut mask, 38..58, 10..21, |x, y| {
             let depth = if x < 48 { x - 38 } else { 57 - x };
-            for y in 10..21 {
-                if depth > 0 && (y as f64 - 15.0).abs() < 0.7 * depth as f64 {
-                    mask.set(x, y, false);
-                }
-            }
-        }
+            depth > 0 && (y as f64 - 15.0).abs() < 0.7 * depth as f64
+        });
         let ends = crate::detector::endpoints::endpoints(&thin(&mask)).len();
         assert_eq!(ends, 6, "two forked tips and the two outer ends");
+        assert_eq!(bridged(mask), (1, 1));
+    }
+
+    #[test]
+    fn a_crack_between_tips_bent_by_a_glint_is_bridged() {
+        // Two pieces of a bar 9 px wide, 6 px apart, whose facing tips a glint's imprint has
+        // eaten from the same side over their last 9 px, down to their last 2 rows: the tips'
+        // centrelines bend off the axis, so that over the last 12 px the two ends point past
+        // each other by over 30 degrees, while over 20 px they still face.
+        let mut mask = bars(&[(5..46, 10..19), (52..95, 10..19)]);
+        erase(&mut mask, 37..61, 10..19, |x, y| {
+            let eaten = if x < 46 { x - 36 } else { 61 - x };
+            y - 10 < (eaten * 7).div_ceil(9)
+        });
         assert_eq!(bridged(mask), (1, 1));
     }
 
@@ -494,14 +560,9 @@ mod tests {
         // ends bend into the crack's acute corners, and lie side by side, pointing past each
         // other rather than at each other.
         let mut mask = bars(&[(5..95, 10..16)]);
-        for y in 10..16 {
-            for x in 5..95 {
-                let on_crack = (x as f64 - (40.0 + (y - 10) as f64)).abs() <= 1.5;
-                if on_crack {
-                    mask.set(x, y, false);
-                }
-            }
-        }
+        erase(&mut mask, 5..95, 10..16, |x, y| {
+            (x as f64 - (40.0 + (y - 10) as f64)).abs() <= 1.5
+        });
         assert_eq!(Components::label(&mask).info.len(), 2);
         assert_eq!(bridged(mask), (1, 1));
     }
