@@ -236,7 +236,7 @@ fn skeleton_ends(mask: &Mask, skeleton: &Mask, labels: &[u32]) -> Vec<End> {
         // Walk inward along the chain of pixels with two neighbours.
         let (mut previous, mut current) = ([x, y], [x, y]);
         let mut junction = None;
-        let mut far = None;
+        let mut near = None;
         for step in 0..FAR_DIRECTION_STEPS {
             let next: Vec<[usize; 2]> = neighbours(current[0], current[1])
                 .into_iter()
@@ -247,7 +247,7 @@ fn skeleton_ends(mask: &Mask, skeleton: &Mask, labels: &[u32]) -> Vec<End> {
                     previous = current;
                     current = *only;
                     if step + 1 == DIRECTION_STEPS {
-                        far = Some(current);
+                        near = Some(current);
                     }
                 }
                 [] => break,
@@ -259,9 +259,9 @@ fn skeleton_ends(mask: &Mask, skeleton: &Mask, labels: &[u32]) -> Vec<End> {
                 }
             }
         }
-        // `current` went on to FAR_DIRECTION_STEPS; the near direction is taken where it was
-        // DIRECTION_STEPS in.
-        let (near, far) = (far.unwrap_or(current), current);
+        // The walk went on to FAR_DIRECTION_STEPS; the near direction is taken where it was
+        // DIRECTION_STEPS in, or where it stopped before.
+        let near = near.unwrap_or(current);
         let direction_from = |inner: [usize; 2]| {
             let d = [x as f64 - inner[0] as f64, y as f64 - inner[1] as f64];
             let len = (d[0] * d[0] + d[1] * d[1]).sqrt();
@@ -270,15 +270,14 @@ fn skeleton_ends(mask: &Mask, skeleton: &Mask, labels: &[u32]) -> Vec<End> {
         let Some(outward) = direction_from(near) else {
             continue;
         };
-        let far_outward = direction_from(far).unwrap_or(outward);
-        let current = near;
+        let far_outward = direction_from(current).unwrap_or(outward);
         // Across the centreline, a spur standing off a fiber's side would measure the fiber's
         // length; the narrowest chord through the pixel cannot exceed the object's width there
         // by more than the eighth of a turn between the chords allows.
         let width = CHORDS
             .iter()
-            .map(|&direction| width_across(mask, current, direction))
-            .fold(width_across(mask, current, outward), f64::min);
+            .map(|&direction| width_across(mask, near, direction))
+            .fold(width_across(mask, near, outward), f64::min);
         let end = End {
             at: [x as f64, y as f64],
             outward,
@@ -327,26 +326,20 @@ fn merge_forks(ends: Vec<(End, Option<[usize; 2]>)>) -> Vec<End> {
             continue;
         }
         let (a, b) = (ends[i].0, ends[k].0);
-        let sum = [a.outward[0] + b.outward[0], a.outward[1] + b.outward[1]];
-        let len = (sum[0] * sum[0] + sum[1] * sum[1]).sqrt();
+        // The direction of two arms' outward directions together, if they do not cancel.
+        let between = |p: [f64; 2], q: [f64; 2]| {
+            let sum = [p[0] + q[0], p[1] + q[1]];
+            let len = (sum[0] * sum[0] + sum[1] * sum[1]).sqrt();
+            (len >= 1e-9).then(|| [sum[0] / len, sum[1] / len])
+        };
         // Arms pointing opposite ways are no forked tip.
-        if len < 1e-9 {
+        let Some(outward) = between(a.outward, b.outward) else {
             continue;
-        }
-        let far_sum = [
-            a.far_outward[0] + b.far_outward[0],
-            a.far_outward[1] + b.far_outward[1],
-        ];
-        let far_len = (far_sum[0] * far_sum[0] + far_sum[1] * far_sum[1]).sqrt();
-        let far_outward = if far_len < 1e-9 {
-            [sum[0] / len, sum[1] / len]
-        } else {
-            [far_sum[0] / far_len, far_sum[1] / far_len]
         };
         forks.push(End {
             at: [0.5 * (a.at[0] + b.at[0]), 0.5 * (a.at[1] + b.at[1])],
-            outward: [sum[0] / len, sum[1] / len],
-            far_outward,
+            outward,
+            far_outward: between(a.far_outward, b.far_outward).unwrap_or(outward),
             width: a.width.max(b.width),
             label: a.label,
             arms: [i, k],

@@ -131,15 +131,25 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
             &params,
         );
         let joining_line_width_px = config.graph.joining_line_width_px(config.meters_per_pixel);
-        let (sized, mut dropped): (Vec<_>, Vec<_>) = found.into_iter().partition(|f| {
-            is_fiber_sized(f, min_length_px, min_width_px, &params)
-                && !is_edge(
-                    f,
-                    joining_line_width_px,
-                    gap_grey.as_ref(),
-                    &segmentation.mask,
-                )
-        });
+        // Each strand with its median width, which the line rules below all judge.
+        let (sized, dropped): (Vec<_>, Vec<_>) = found
+            .into_iter()
+            .map(|f| {
+                let width = f.measurements.median_width_px();
+                (f, width)
+            })
+            .partition(|(f, width)| {
+                is_fiber_sized(f, *width, min_length_px, min_width_px, &params)
+                    && !is_edge(
+                        f,
+                        *width,
+                        joining_line_width_px,
+                        gap_grey.as_ref(),
+                        &segmentation.mask,
+                    )
+            });
+        let (sized, widths): (Vec<_>, Vec<f64>) = sized.into_iter().unzip();
+        let mut dropped: Vec<_> = dropped.into_iter().map(|(f, _)| f).collect();
         // Which strands cross or touch which, for the line rules and the tangle alike.
         let touching: Vec<Vec<bool>> = (0..sized.len())
             .map(|i| {
@@ -147,10 +157,6 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
                     .map(|j| j != i && touch(&sized[i], &sized[j]))
                     .collect()
             })
-            .collect();
-        let widths: Vec<f64> = sized
-            .iter()
-            .map(|f| f.measurements.median_width_px())
             .collect();
         let lines: Vec<bool> = (0..sized.len())
             .map(|i| {
@@ -281,14 +287,15 @@ fn longest_possible_centreline(info: &crate::detector::components::ComponentInfo
 }
 
 /// Whether a found object is long and slender enough to be a fiber rather than a fine, a piece
-/// of trash or a dust blob, wide enough not to be a line (a meniscus edge, a scratch), and open.
-/// A fiber is a strand with two ends; a closed ring whose skeleton has no end at all is the rim
+/// of trash or a dust blob, wide enough not to be a line (a meniscus edge, a scratch) by its
+/// median `width`, and open. A fiber is a strand with two ends; a closed ring whose skeleton has no end at all is the rim
 /// of a droplet or a bubble (and were it a fiber curled until its tips fused, it would offer no
 /// end to grasp). A strand of an entangled component is kept whatever its shape when it is long
 /// enough and no line (a tangle is not slender): it must be reported so that nobody grasps it
 /// blindly.
 fn is_fiber_sized(
     fiber: &super::GraphFiber,
+    width: f64,
     min_length_px: f64,
     min_width_px: f64,
     params: &crate::detector::GraphParams,
@@ -297,7 +304,7 @@ fn is_fiber_sized(
         return false;
     }
     let m = &fiber.measurements;
-    let long_and_no_line = m.contour_length_px >= min_length_px && !is_line(fiber, min_width_px);
+    let long_and_no_line = m.contour_length_px >= min_length_px && !is_line(width, min_width_px);
     if fiber.flags.contains(&FiberFlag::Entangled) {
         return long_and_no_line;
     }
@@ -391,17 +398,17 @@ fn touch(a: &super::GraphFiber, b: &super::GraphFiber) -> bool {
     })
 }
 
-/// Whether `strand`, narrower than a joining line (`joining_line_width_px`, 0 without a
-/// scale) over most of its length, lies between lighter and darker ground: the rim of a
-/// droplet or the edge of a water film ([`edge`](super::edge)), judged in `grey`'s image
-/// beside the objects of `mask`.
+/// Whether `strand`, `width` px wide (its median width), narrower than a joining line
+/// (`joining_line_width_px`, 0 without a scale), lies between lighter and darker ground: the
+/// rim of a droplet or the edge of a water film ([`edge`](super::edge)), judged in `grey`'s
+/// image beside the objects of `mask`.
 fn is_edge(
     strand: &super::GraphFiber,
+    width: f64,
     joining_line_width_px: f64,
     grey: Option<&GreyLevels>,
     mask: &Mask,
 ) -> bool {
-    let width = strand.measurements.median_width_px();
     let Some(grey) = grey.filter(|_| width < joining_line_width_px) else {
         return false;
     };
@@ -409,11 +416,11 @@ fn is_edge(
         .is_some_and(|ground| is_edge_ground(ground, grey))
 }
 
-/// Whether `fiber` is narrower than the narrowest fiber (`min_width_px`) over most of its
-/// length (its median width): a line (meniscus edge, droplet rim, scratch), also where it
+/// Whether a strand whose median `width` is under the narrowest fiber's (`min_width_px`) is a
+/// line (meniscus edge, droplet rim, scratch): narrower over most of its length, also where it
 /// crosses a fiber or runs through a blob.
-fn is_line(fiber: &super::GraphFiber, min_width_px: f64) -> bool {
-    fiber.measurements.median_width_px() < min_width_px
+fn is_line(width: f64, min_width_px: f64) -> bool {
+    width < min_width_px
 }
 
 #[cfg(test)]

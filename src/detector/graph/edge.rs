@@ -12,6 +12,7 @@
 //! side (the lumen), not a lighter one, and are kept.
 
 use super::faint_tip::GreyLevels;
+use super::upper_median;
 use crate::detector::Mask;
 
 /// Noise deviations by which the ground on the lighter side of an edge lies beyond the
@@ -55,14 +56,10 @@ pub fn ground_beside(
                 .filter_map(|step| {
                     let t = side * (0.5 * width + GROUND_GAP_PX + step as f64);
                     let (x, y) = (p[0] + t * normal[0], p[1] + t * normal[1]);
-                    let (ix, iy) = (x.round(), y.round());
-                    let inside = ix >= 0.0
-                        && iy >= 0.0
-                        && (ix as usize) < mask.width
-                        && (iy as usize) < mask.height;
-                    if !inside || mask.get(ix as usize, iy as usize) {
+                    if mask.get_padded(x.round() as isize, y.round() as isize) {
                         return None;
                     }
+                    // Outside the image there is no intensity, and so no ground.
                     grey.intensity(x, y)
                 })
                 .collect();
@@ -74,7 +71,7 @@ pub fn ground_beside(
     if left.len() < MIN_GROUND_SAMPLES || right.len() < MIN_GROUND_SAMPLES {
         return None;
     }
-    Some((median(&mut left), median(&mut right)))
+    Some((upper_median(left)?, upper_median(right)?))
 }
 
 /// Whether the ground beside a strand, `(left, right)` from [`ground_beside`], makes it an
@@ -110,11 +107,6 @@ pub fn is_edge_ground((left, right): (f64, f64), grey: &GreyLevels) -> bool {
     };
     let sigma = grey.sigma.max(1.0 / 255.0);
     lighter >= EDGE_GROUND_SIGMAS * sigma && lighter - other >= EDGE_STEP_SIGMAS * sigma
-}
-
-fn median(values: &mut [f64]) -> f64 {
-    values.sort_by(f64::total_cmp);
-    values[values.len() / 2]
 }
 
 #[cfg(test)]
