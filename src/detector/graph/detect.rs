@@ -472,6 +472,37 @@ mod tests {
     }
 
     #[test]
+    fn a_tapered_tip_fading_out_of_the_mask_ends_at_its_point() {
+        // A fiber 14 px wide, 120 levels darker than the background, from x = 20, whose tip
+        // narrows in two steps: to 8 px and 66 levels over x 120..=125, then to 4 px and 45
+        // levels up to its point at x = 145. The fibers' threshold, some 60 levels down, and
+        // the body's walk, at half its contrast, both stop at x = 126; the point keeps over
+        // half the contrast of the step before it.
+        let (w, h): (usize, usize) = (200, 80);
+        let mut noise = crate::detector::test_noise::Lcg::new(5);
+        let pixels: Vec<u8> = (0..w * h)
+            .map(|i| {
+                let (x, off_axis) = (i % w, (i / w).abs_diff(40));
+                let dark = match x {
+                    20..=119 if off_axis < 7 => 120,
+                    120..=125 if off_axis < 4 => 66,
+                    126..=145 if off_axis < 2 => 45,
+                    _ => 0,
+                };
+                (200 - dark + noise.levels(3)).clamp(0, 255) as u8
+            })
+            .collect();
+        let image = GrayImage::from_u8(w, h, pixels).unwrap();
+        let d = detect_graph(&image, &DetectorConfig::default());
+        assert_eq!(d.fibers.len(), 1);
+        let mut ends = d.fibers[0].endpoints_px.clone();
+        ends.sort_by(|a, b| a[0].total_cmp(&b[0]));
+        assert!((ends[0][0] - 19.5).abs() < 1.5, "{ends:?}");
+        assert!((ends[1][0] - 145.5).abs() < 1.5, "{ends:?}");
+        assert!((ends[1][1] - 40.0).abs() < 1.5, "{ends:?}");
+    }
+
+    #[test]
     fn a_hollow_fiber_open_at_one_tip_is_one_fiber_with_both_ends() {
         // A tube 12 px wide from x = 20 to x = 180: walls 3 px thick (40), a lumen 6 px wide
         // much lighter (170) but darker than the background (220), closed by a cap at the left

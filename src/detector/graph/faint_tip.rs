@@ -11,6 +11,13 @@
 //! ([`GreyLevels::body_share`]; never under [`MIN_SIGMAS`]), at another object, at the
 //! image border, or after `max_px`. A blunt end's contrast falls through half within a pixel of
 //! the mask's edge, so only ends that fade out slowly move.
+//!
+//! A tapered tip is thinner and carries less fiber wall than the body, so its point can show
+//! under half the body's contrast before it ends as abruptly as a blunt end does.
+//! [`GreyLevels::follow_tail`] carries the end on from where the body's walk stopped while the
+//! contrast keeps half of what it was a few pixels behind ([`TAIL_WINDOW_PX`]) and stays over
+//! [`TAIL_MIN_SIGMAS`]: a taper fades gradually and is followed to its point, while an end face
+//! drops by more than half within those pixels, and the fainter fibril beyond it is not.
 
 use crate::detector::{GrayImage, Polarity};
 
@@ -30,6 +37,24 @@ pub const BODY_SHARE: f64 = 0.5;
 pub const SMOOTHED_BODY_SHARE: f64 = 0.4;
 /// Step of the walk along the axis, px.
 const STEP_PX: f64 = 0.25;
+/// Length of the axis, px, over which [`GreyLevels::follow_tail`] averages the contrast: long
+/// enough that a tail a few deviations dark stands well out of the noise, and the window just
+/// behind it gives the tail's own level.
+pub const TAIL_WINDOW_PX: f64 = 4.0;
+/// Contrast, in noise deviations, under which a tail no longer shows: two deviations of a mean
+/// over [`TAIL_WINDOW_PX`] are about four of that mean's own noise.
+pub const TAIL_MIN_SIGMAS: f64 = 2.0;
+/// Share of the tail's own contrast, just behind, under which the axis has left the tail: the
+/// half-maximum edge of its point.
+pub const TAIL_SHARE: f64 = 0.5;
+/// Width, px, under which a fiber's tail is not followed: a thin fiber's tapered point is as thin
+/// as a fibril (1-3 px, widened by blur), so a walk on past its body would follow fibrils as
+/// readily as the point, and the point of a thin fiber lies within a width of the body anyway.
+pub const TAIL_MIN_FIBER_WIDTH_PX: f64 = 6.0;
+/// How far past the tip, px, the fiber's own mask may still reach for its tail to be followed:
+/// the mask's edge is ragged by about a pixel, and the body's walk can stop half a pixel short
+/// of it.
+const TAIL_START_SLACK_PX: f64 = 0.5;
 
 /// What the walk needs to know about the image: its grey levels, and the background's level,
 /// noise and the fibers' side of it.
@@ -118,35 +143,129 @@ impl GreyLevels<'_> {
         is_other_object: impl Fn(isize, isize) -> bool,
     ) -> [f64; 2] {
         let min_contrast = MIN_SIGMAS.max(self.body_share * body_contrast);
-        let at = |s: f64| [tip[0] + s * direction[0], tip[1] + s * direction[1]];
-        let half_window = 0.5 * WINDOW_PX;
-        let window_steps = (WINDOW_PX / STEP_PX).round() as usize;
-        let mean_contrast = |s: f64| -> Option<f64> {
-            let mut sum = 0.0;
-            for k in 0..=window_steps {
-                let p = at(s - half_window + k as f64 * STEP_PX);
-                sum += self.contrast(p[0], p[1])?;
-            }
-            Some(sum / (window_steps + 1) as f64)
-        };
+        self.walk(tip, direction, max_px, is_other_object, |s| {
+            self.mean_along(tip, direction, s, WINDOW_PX)
+                .is_some_and(|c| c >= min_contrast)
+        })
+    }
+
+    /// The fiber-side contrast averaged over `window` px of the line `from + s * direction`,
+    /// centred on `s = centre`, in noise deviations; `None` where the window leaves the image.
+    fn mean_along(
+        &self,
+        from: [f64; 2],
+        direction: [f64; 2],
+        centre: f64,
+        window: f64,
+    ) -> Option<f64> {
+        let steps = (window / STEP_PX).round() as usize;
+        let mut sum = 0.0;
+        for k in 0..=steps {
+            let s = centre - 0.5 * window + k as f64 * STEP_PX;
+            sum += self.contrast(from[0] + s * direction[0], from[1] + s * direction[1])?;
+        }
+        Some(sum / (steps + 1) as f64)
+    }
+
+    /// `from` carried along the unit `direction` in steps while `shows_fiber(s)` holds for the
+    /// distance `s` walked, at most `max_px`, stopping at another object.
+    fn walk(
+        &self,
+        from: [f64; 2],
+        direction: [f64; 2],
+        max_px: f64,
+        is_other_object: impl Fn(isize, isize) -> bool,
+        shows_fiber: impl Fn(f64) -> bool,
+    ) -> [f64; 2] {
+        let at = |s: f64| [from[0] + s * direction[0], from[1] + s * direction[1]];
         let mut reached = 0.0;
         let mut s = STEP_PX;
         while s <= max_px {
             let p = at(s);
-            if is_other_object(p[0].round() as isize, p[1].round() as isize) {
+            if is_other_object(p[0].round() as isize, p[1].round() as isize) || !shows_fiber(s) {
                 break;
             }
-            match mean_contrast(s) {
-                Some(c) if c >= min_contrast => reached = s,
-                _ => break,
-            }
+            reached = s;
             s += STEP_PX;
         }
         // The axis shows the fiber up to `reached`; its end is half a step further, on average.
         if reached > 0.0 {
             at((reached + 0.5 * STEP_PX).min(max_px))
         } else {
+            from
+        }
+    }
+
+    /// `tip` (image pixels, where [`continue_tip`](Self::continue_tip) stopped) carried on along
+    /// the unit `direction` over a tail fainter than the body: while the contrast averaged over
+    /// [`TAIL_WINDOW_PX`] stays at least [`TAIL_MIN_SIGMAS`] and [`TAIL_SHARE`] of the same
+    /// average a window further back, at most `max_px`. The tail is what lies beyond the fiber's
+    /// own mask (`is_own`): a tip more than half a pixel inside it stays where it is (the mask
+    /// goes on past the body's walk as a strand thinner and fainter than the body, a fibril),
+    /// and the walk stops where it meets another object.
+    ///
+    /// ```
+    /// use fiber_ends::detector::{GrayImage, Polarity};
+    /// use fiber_ends::detector::graph::faint_tip::GreyLevels;
+    /// // A bar 100 levels dark (50 noise deviations) that fades to 60 over x 30..=35, then to
+    /// // 40 over x 36..=44: under half the body's contrast, but not under half of the 60.
+    /// let (w, h) = (60, 11);
+    /// let pixels: Vec<u8> = (0..w * h)
+    ///     .map(|i| match (i % w, i / w) {
+    ///         (5..=29, 5) => 100,
+    ///         (30..=35, 5) => 140,
+    ///         (36..=44, 5) => 160,
+    ///         _ => 200,
+    ///     })
+    ///     .collect();
+    /// let image = GrayImage::from_u8(w, h, pixels).unwrap();
+    /// let grey = GreyLevels {
+    ///     image: &image,
+    ///     background: 200.0 / 255.0,
+    ///     sigma: 2.0 / 255.0,
+    ///     polarity: Polarity::Dark,
+    ///     body_share: fiber_ends::detector::graph::faint_tip::BODY_SHARE,
+    /// };
+    /// let nothing = |_, _| false;
+    /// let body_end = grey.continue_tip([29.5, 5.0], [1.0, 0.0], 50.0, 30.0, nothing);
+    /// assert!((body_end[0] - 35.5).abs() < 1.0, "{body_end:?}");
+    /// let tip = grey.follow_tail(body_end, [1.0, 0.0], 30.0, nothing, nothing);
+    /// assert!((tip[0] - 44.5).abs() < 1.0, "{tip:?}");
+    /// ```
+    pub fn follow_tail(
+        &self,
+        tip: [f64; 2],
+        direction: [f64; 2],
+        max_px: f64,
+        is_other_object: impl Fn(isize, isize) -> bool,
+        is_own: impl Fn(isize, isize) -> bool,
+    ) -> [f64; 2] {
+        let along = |s: f64| [tip[0] + s * direction[0], tip[1] + s * direction[1]];
+        // Where the walk leaves the fiber's mask: at most half a pixel on, the mask's ragged
+        // edge; further on, the body's walk stopped inside a strand of the mask, thinner than
+        // the body and fainter than half of it, which is a fibril out of the end, not its point.
+        let mut in_mask = 0.0;
+        while {
+            let p = along(in_mask);
+            is_own(p[0].round() as isize, p[1].round() as isize)
+        } {
+            in_mask += STEP_PX;
+            if in_mask > TAIL_START_SLACK_PX {
+                return tip;
+            }
+        }
+        let start = along(in_mask);
+        let end = self.walk(start, direction, max_px - in_mask, is_other_object, |s| {
+            let here = self.mean_along(start, direction, s, TAIL_WINDOW_PX);
+            let behind = self.mean_along(start, direction, s - TAIL_WINDOW_PX, TAIL_WINDOW_PX);
+            matches!((here, behind), (Some(here), Some(behind))
+                if here >= TAIL_MIN_SIGMAS && here >= TAIL_SHARE * behind)
+        });
+        // No tail: the end stays where the body's walk put it.
+        if end == start {
             tip
+        } else {
+            end
         }
     }
 }
@@ -216,6 +335,94 @@ mod tests {
         let image = bar_image(130, &mut || 0);
         let tip = levels(&image).continue_tip([29.5, 7.0], [1.0, 0.0], BODY, 30.0, NOTHING_ELSE);
         assert!((tip[0] - 39.5).abs() < 1.0, "{tip:?}");
+    }
+
+    /// The bar of [`bar_image`] with a point of its own on row 7: `(first x, last x, level)`.
+    fn bar_with_point(parts: &[(usize, usize, u8)], noise: &mut impl FnMut() -> i32) -> GrayImage {
+        let (w, h) = (60, 15);
+        let pixels = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let point = parts
+                    .iter()
+                    .find(|&&(from, to, _)| y == 7 && (from..=to).contains(&x));
+                let base: i32 = match (x, y, point) {
+                    (5..=29, 6..=8, _) => 80,
+                    (_, _, Some(&(_, _, level))) => i32::from(level),
+                    _ => 200,
+                };
+                (base + noise()).clamp(0, 255) as u8
+            })
+            .collect();
+        GrayImage::from_u8(w, h, pixels).unwrap()
+    }
+
+    #[test]
+    fn a_point_fading_under_half_the_body_contrast_is_followed_to_its_end() {
+        // The bar's 120 levels fade to 70 over x 30..=35, which the body's walk follows, then
+        // to 45, under half the body's contrast but over half of the 70 behind it.
+        for seed in [17, 18, 19] {
+            let image = bar_with_point(&[(30, 35, 130), (36, 44, 155)], &mut noise(seed));
+            let grey = levels(&image);
+            let body_end = grey.continue_tip([29.5, 7.0], [1.0, 0.0], BODY, 30.0, NOTHING_ELSE);
+            assert!(
+                (35.0..37.0).contains(&body_end[0]),
+                "seed {seed}: {body_end:?}"
+            );
+            let tip = grey.follow_tail(body_end, [1.0, 0.0], 30.0, NOTHING_ELSE, NOTHING_ELSE);
+            assert!((tip[0] - 44.5).abs() < 1.0, "seed {seed}: {tip:?}");
+            assert!((tip[1] - 7.0).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn a_drop_to_under_half_ends_the_point() {
+        // From the body's 120 levels straight down to 45: an end face with something fainter
+        // beyond it, a fibril, say.
+        let image = bar_with_point(&[(30, 44, 155)], &mut || 0);
+        let tip =
+            levels(&image).follow_tail([29.5, 7.0], [1.0, 0.0], 30.0, NOTHING_ELSE, NOTHING_ELSE);
+        assert!(tip[0] < 31.0, "{tip:?}");
+        // 45 levels, then 15: five deviations, but a third of the 45 behind.
+        let image = bar_with_point(&[(30, 40, 155), (41, 50, 185)], &mut || 0);
+        let tip =
+            levels(&image).follow_tail([36.0, 7.0], [1.0, 0.0], 30.0, NOTHING_ELSE, NOTHING_ELSE);
+        assert!((40.0..=42.0).contains(&tip[0]), "{tip:?}");
+    }
+
+    #[test]
+    fn noise_alone_carries_no_point() {
+        for seed in [3, 4, 5, 6, 7] {
+            let image = bar_image(200, &mut noise(seed));
+            let tip = levels(&image).follow_tail(
+                [29.5, 7.0],
+                [1.0, 0.0],
+                30.0,
+                NOTHING_ELSE,
+                NOTHING_ELSE,
+            );
+            assert!((tip[0] - 29.5).abs() <= 1.0, "seed {seed}: {tip:?}");
+        }
+    }
+
+    #[test]
+    fn a_point_is_followed_from_the_masks_edge_to_another_object_or_the_limit() {
+        let image = bar_with_point(&[(30, 50, 155)], &mut || 0);
+        let grey = levels(&image);
+        let free = grey.follow_tail([36.0, 7.0], [1.0, 0.0], 30.0, NOTHING_ELSE, NOTHING_ELSE);
+        assert!((free[0] - 50.5).abs() < 1.0, "{free:?}");
+        // From inside a strand of the mask (x 30..=40) the walk does not start; from its last
+        // pixel, half a pixel short of its edge, it does.
+        let strand = |x: isize, y: isize| y == 7 && (30..=40).contains(&x);
+        let inside = grey.follow_tail([36.0, 7.0], [1.0, 0.0], 30.0, NOTHING_ELSE, strand);
+        assert_eq!(inside, [36.0, 7.0]);
+        let at_edge = grey.follow_tail([40.0, 7.0], [1.0, 0.0], 30.0, NOTHING_ELSE, strand);
+        assert!((at_edge[0] - 50.5).abs() < 1.0, "{at_edge:?}");
+        let at_42 = |x: isize, y: isize| (x, y) == (42, 7);
+        let other = grey.follow_tail([36.0, 7.0], [1.0, 0.0], 30.0, at_42, NOTHING_ELSE);
+        assert!((41.0..42.0).contains(&other[0]), "{other:?}");
+        let capped = grey.follow_tail([36.0, 7.0], [1.0, 0.0], 4.0, NOTHING_ELSE, NOTHING_ELSE);
+        assert!(capped[0] <= 40.0 + 1e-9, "{capped:?}");
     }
 
     #[test]

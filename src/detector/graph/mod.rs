@@ -775,13 +775,32 @@ fn describe(
                     all_objects.get_padded(x, y)
                         && !(x >= 0 && y >= 0 && own(x as usize, y as usize))
                 };
-                grey.continue_tip(
+                let body_end = grey.continue_tip(
                     at_edge,
                     at_mask_edge.direction,
                     body_contrast,
                     faint_reach,
                     is_other_object,
-                )
+                );
+                if width >= faint_tip::TAIL_MIN_FIBER_WIDTH_PX {
+                    let walked = (body_end[0] - at_edge[0]).hypot(body_end[1] - at_edge[1]);
+                    let is_own = |x: isize, y: isize| {
+                        x >= 0
+                            && y >= 0
+                            && (x as usize) < frame[0]
+                            && (y as usize) < frame[1]
+                            && own(x as usize, y as usize)
+                    };
+                    grey.follow_tail(
+                        body_end,
+                        at_mask_edge.direction,
+                        faint_reach - walked,
+                        is_other_object,
+                        is_own,
+                    )
+                } else {
+                    body_end
+                }
             }
             _ => at_edge,
         };
