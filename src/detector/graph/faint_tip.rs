@@ -147,6 +147,7 @@ impl GreyLevels<'_> {
             self.mean_along(tip, direction, s, WINDOW_PX)
                 .is_some_and(|c| c >= min_contrast)
         })
+        .unwrap_or(tip)
     }
 
     /// The fiber-side contrast averaged over `window` px of the line `from + s * direction`,
@@ -168,7 +169,8 @@ impl GreyLevels<'_> {
     }
 
     /// `from` carried along the unit `direction` in steps while `shows_fiber(s)` holds for the
-    /// distance `s` walked, at most `max_px`, stopping at another object.
+    /// distance `s` walked, at most `max_px`, stopping at another object; `None` when the first
+    /// step already fails.
     fn walk(
         &self,
         from: [f64; 2],
@@ -176,7 +178,7 @@ impl GreyLevels<'_> {
         max_px: f64,
         is_other_object: impl Fn(isize, isize) -> bool,
         shows_fiber: impl Fn(f64) -> bool,
-    ) -> [f64; 2] {
+    ) -> Option<[f64; 2]> {
         let at = |s: f64| [from[0] + s * direction[0], from[1] + s * direction[1]];
         let mut reached = 0.0;
         let mut s = STEP_PX;
@@ -189,11 +191,7 @@ impl GreyLevels<'_> {
             s += STEP_PX;
         }
         // The axis shows the fiber up to `reached`; its end is half a step further, on average.
-        if reached > 0.0 {
-            at((reached + 0.5 * STEP_PX).min(max_px))
-        } else {
-            from
-        }
+        (reached > 0.0).then(|| at((reached + 0.5 * STEP_PX).min(max_px)))
     }
 
     /// `tip` (image pixels, where [`continue_tip`](Self::continue_tip) stopped) carried on along
@@ -255,18 +253,14 @@ impl GreyLevels<'_> {
             }
         }
         let start = along(in_mask);
-        let end = self.walk(start, direction, max_px - in_mask, is_other_object, |s| {
+        // No tail: the end stays where the body's walk put it.
+        self.walk(start, direction, max_px - in_mask, is_other_object, |s| {
             let here = self.mean_along(start, direction, s, TAIL_WINDOW_PX);
             let behind = self.mean_along(start, direction, s - TAIL_WINDOW_PX, TAIL_WINDOW_PX);
             matches!((here, behind), (Some(here), Some(behind))
                 if here >= TAIL_MIN_SIGMAS && here >= TAIL_SHARE * behind)
-        });
-        // No tail: the end stays where the body's walk put it.
-        if end == start {
-            tip
-        } else {
-            end
-        }
+        })
+        .unwrap_or(tip)
     }
 }
 

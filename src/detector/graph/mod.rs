@@ -771,10 +771,9 @@ fn describe(
                 let faint_reach = params.max_tip_extension_widths * width;
                 let body = inward.iter().take(fit.ceil() as usize);
                 let body_contrast = grey.median_contrast(body.map(|&p| shift(as_f64(p))));
-                let is_other_object = |x: isize, y: isize| {
-                    all_objects.get_padded(x, y)
-                        && !(x >= 0 && y >= 0 && own(x as usize, y as usize))
-                };
+                let is_own = |x: isize, y: isize| x >= 0 && y >= 0 && own(x as usize, y as usize);
+                let is_other_object =
+                    |x: isize, y: isize| all_objects.get_padded(x, y) && !is_own(x, y);
                 let body_end = grey.continue_tip(
                     at_edge,
                     at_mask_edge.direction,
@@ -784,13 +783,6 @@ fn describe(
                 );
                 if width >= faint_tip::TAIL_MIN_FIBER_WIDTH_PX {
                     let walked = (body_end[0] - at_edge[0]).hypot(body_end[1] - at_edge[1]);
-                    let is_own = |x: isize, y: isize| {
-                        x >= 0
-                            && y >= 0
-                            && (x as usize) < frame[0]
-                            && (y as usize) < frame[1]
-                            && own(x as usize, y as usize)
-                    };
                     grey.follow_tail(
                         body_end,
                         at_mask_edge.direction,
