@@ -173,7 +173,8 @@ pub struct GraphParams {
     /// An explicit `median_window` replaces it. Default `true`.
     pub auto_background: bool,
     /// Join two objects whose skeleton ends face each other across a gap narrower than the
-    /// fiber (a crack or a light spot broke one fiber in two). Default `true`.
+    /// fiber (a crack or a light spot broke one fiber in two), and two that end at either end of
+    /// one specular glint (it outshone the wet fiber under it). Default `true`.
     pub bridge_cracks: bool,
     /// When fibers are dark and the image has light objects too, take the light that specular
     /// glints add off the image before thresholding, so that fibers under a glint's fringe are

@@ -17,6 +17,7 @@
 //! are joined up to [`MAX_HIDDEN_GAP_PX`] apart; across plain background, never.
 
 use super::faint_tip::GreyLevels;
+use super::glints::GLARE_SIGMAS;
 use super::squared_distance_to_segment;
 use crate::detector::runs::first_equal;
 use crate::detector::Mask;
@@ -26,8 +27,6 @@ pub const MAX_GAP_PX: f64 = 6.0;
 /// How far apart, beyond one fiber width, two facing ends may be when the gap between them is
 /// glare or still shows the fiber, px: a glint on a droplet is up to a few tens of pixels across.
 pub const MAX_HIDDEN_GAP_PX: f64 = 30.0;
-/// Contrast against the fibers' side, in noise deviations, beyond which a pixel is glare.
-const GLARE_SIGMAS: f64 = 6.0;
 /// By how many noise deviations the gap's axis must show more fiber contrast than both of its
 /// flanks, one width to each side, to be fiber under glare rather than the glare itself.
 const RIDGE_SIGMAS: f64 = 3.0;
@@ -381,7 +380,7 @@ fn width_across(mask: &Mask, at: [usize; 2], direction: [f64; 2]) -> f64 {
 }
 
 /// Sets every pixel within `radius` (at least half a pixel) of the segment from `a` to `b`.
-fn draw_bar(mask: &mut Mask, a: [f64; 2], b: [f64; 2], radius: f64) {
+pub(super) fn draw_bar(mask: &mut Mask, a: [f64; 2], b: [f64; 2], radius: f64) {
     let r = radius.max(0.75);
     let x0 = (a[0].min(b[0]) - r).floor().max(0.0) as usize;
     let y0 = (a[1].min(b[1]) - r).floor().max(0.0) as usize;

@@ -5,6 +5,7 @@
 use super::bridge::bridge_cracks;
 use super::edge::{ground_beside, is_edge_ground};
 use super::faint_tip::{GreyLevels, BODY_SHARE, SMOOTHED_BODY_SHARE};
+use super::glints::join_across_glints;
 use super::holes::{fill_narrow_holes, widest_hole_px};
 use super::segment::segment_graph;
 use super::{analyse_component, crop_where};
@@ -97,10 +98,17 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
     if config.graph.bridge_cracks {
         let mut mask = segmentation.mask.clone();
         let labels = &segmentation.components.labels;
-        if bridge_cracks(&mut mask, &skeleton, labels, gap_grey.as_ref()) > 0 {
+        let widest = widest_hole_px(config.meters_per_pixel);
+        // Pieces whose ends face each other across a crack, and pieces that end at either end
+        // of one glint.
+        let bridged = bridge_cracks(&mut mask, &skeleton, labels, gap_grey.as_ref());
+        let glints = gap_grey.as_ref().map_or(0, |grey| {
+            join_across_glints(&mut mask, labels, grey, widest)
+        });
+        if bridged + glints > 0 {
             // A bridged crack can close a hole; the background it closes in stays open as it
             // did before bridging.
-            fill_narrow_holes(&mut mask, widest_hole_px(config.meters_per_pixel));
+            fill_narrow_holes(&mut mask, widest);
             let components = Components::label(&mask).into_filtered(config.min_object_pixels, 0.0);
             let joined = components.mask();
             skeleton = rethin_changed(skeleton, &segmentation.mask, &joined, &components);
@@ -500,6 +508,54 @@ mod tests {
         assert!((ends[0][0] - 19.5).abs() < 1.5, "{ends:?}");
         assert!((ends[1][0] - 145.5).abs() < 1.5, "{ends:?}");
         assert!((ends[1][1] - 40.0).abs() < 1.5, "{ends:?}");
+    }
+
+    #[test]
+    fn a_curved_fiber_a_long_glint_outshines_is_one_fiber() {
+        // An arc of a fiber 10 px wide (radius 170 about (160, 230)) from 35 to 145 degrees,
+        // 120 levels dark, whose middle 60 px a glint on its axis outshines across its whole
+        // width, with a 3 px fringe at each end of it at the background's level. The pieces'
+        // ends are too far apart for crack bridging and, on the curve, do not face along the
+        // glint's chord.
+        let (w, h): (usize, usize) = (320, 220);
+        let (cx, cy, radius) = (160.0, 230.0, 170.0);
+        let mut noise = crate::detector::test_noise::Lcg::new(7);
+        let pixels: Vec<u8> = (0..w * h)
+            .map(|i| {
+                let (dx, dy) = ((i % w) as f64 - cx, cy - (i / w) as f64);
+                let off_axis = (dx.hypot(dy) - radius).abs();
+                // Arc length from the top of the arc, px.
+                let along = radius * dx.atan2(dy);
+                let on_fiber = off_axis < 5.0 && along.abs() < radius * 55f64.to_radians();
+                let level = if on_fiber && along.abs() < 30.0 {
+                    250
+                } else if on_fiber && along.abs() < 33.0 {
+                    200
+                } else if on_fiber {
+                    80
+                } else {
+                    200
+                };
+                (level + noise.levels(3)).clamp(0, 255) as u8
+            })
+            .collect();
+        let image = GrayImage::from_u8(w, h, pixels).unwrap();
+        let d = detect_graph(&image, &DetectorConfig::default());
+        assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
+        // The arc's ends, 55 degrees either side of its top.
+        let (s, c) = 55f64.to_radians().sin_cos();
+        let tips = [
+            [cx - radius * s, cy - radius * c],
+            [cx + radius * s, cy - radius * c],
+        ];
+        let mut ends = d.fibers[0].endpoints_px.clone();
+        ends.sort_by(|a, b| a[0].total_cmp(&b[0]));
+        for (end, tip) in ends.iter().zip(&tips) {
+            assert!(
+                (end[0] - tip[0]).hypot(end[1] - tip[1]) < 4.0,
+                "{ends:?} {tips:?}"
+            );
+        }
     }
 
     #[test]

@@ -11,6 +11,7 @@ pub mod entangle;
 pub mod faint_tip;
 pub mod geodesic;
 pub mod glare;
+pub mod glints;
 pub mod holes;
 pub mod hysteresis;
 pub mod lines;
