@@ -38,6 +38,11 @@ const MAX_TURN_DEG: f64 = 35.0;
 const MIN_DIRECTION_RADIUS_PX: f64 = 12.0;
 /// Patches of glare smaller than this are noise, px.
 const MIN_GLINT_PIXELS: usize = 4;
+/// More patches than this (a frame of noise and spots, not of glints on fibers) are not searched.
+const MAX_PATCHES: usize = 4000;
+/// The least noise deviation glare is measured against, unit intensity (a quarter of an 8-bit
+/// level).
+const MIN_SIGMA: f64 = 1.0 / 1024.0;
 
 /// Joins, in `mask`, the pieces of fibers that a glint cut. A patch of glare (pixels of `grey`
 /// more than [`GLARE_SIGMAS`] noise deviations beyond the background, away from the fibers'
@@ -95,6 +100,9 @@ pub fn join_across_glints(
         return 0;
     };
     let patches = Components::label(&glare);
+    if patches.info.len() > MAX_PATCHES {
+        return 0;
+    }
     let reach = REACH_PX;
     let mut filled = 0;
     for (k, info) in patches.info.iter().enumerate() {
@@ -207,9 +215,9 @@ pub fn join_across_glints(
 
 /// The pixels of `grey`'s image outside `mask` that are glare, or `None` when none is.
 fn glare_outside(mask: &Mask, grey: &GreyLevels) -> Option<Mask> {
-    let is_glare = |unit: f64| {
-        -grey.polarity.towards_fibers(unit, grey.background) >= GLARE_SIGMAS * grey.sigma
-    };
+    // A noise-free image measures no deviation; its background is still not glare.
+    let limit = GLARE_SIGMAS * grey.sigma.max(MIN_SIGMA);
+    let is_glare = |unit: f64| -grey.polarity.towards_fibers(unit, grey.background) >= limit;
     let mut glare = Mask::new(mask.width, mask.height);
     let mut any = false;
     let outside = glare.data.iter_mut().zip(&mask.data);
@@ -463,6 +471,20 @@ mod tests {
         let glint = |x: usize, y: usize| (50..130).contains(&x) && (18..22).contains(&y);
         let objects = |x: usize, y| (40..48).contains(&x) || on_bar(136..160)(x, y);
         assert_eq!(joined(glint, objects, objects, f64::INFINITY), (0, 2));
+    }
+
+    #[test]
+    fn a_noise_free_background_is_not_glare() {
+        let image = GrayImage::from_u8(4, 1, vec![150, 150, 151, 153]).unwrap();
+        let grey = GreyLevels {
+            image: &image,
+            background: 150.0 / 255.0,
+            sigma: 0.0,
+            polarity: Polarity::Dark,
+            body_share: 0.5,
+        };
+        let glare = glare_outside(&Mask::new(4, 1), &grey).expect("the lightest pixel is glare");
+        assert_eq!(glare.data, [false, false, false, true]);
     }
 
     #[test]
