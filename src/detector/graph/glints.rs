@@ -14,6 +14,7 @@
 
 use super::bridge::draw_bar;
 use super::faint_tip::GreyLevels;
+use super::segment::MIN_NOISE_SIGMA;
 use crate::detector::components::Components;
 use crate::detector::pca::PrincipalAxes;
 use crate::detector::{GrayImage, Mask};
@@ -40,9 +41,6 @@ const MIN_DIRECTION_RADIUS_PX: f64 = 12.0;
 const MIN_GLINT_PIXELS: usize = 4;
 /// More patches than this (a frame of noise and spots, not of glints on fibers) are not searched.
 const MAX_PATCHES: usize = 4000;
-/// The least noise deviation glare is measured against, unit intensity (a quarter of an 8-bit
-/// level).
-const MIN_SIGMA: f64 = 1.0 / 1024.0;
 
 /// Joins, in `mask`, the pieces of fibers that a glint cut. A patch of glare (pixels of `grey`
 /// more than [`GLARE_SIGMAS`] noise deviations beyond the background, away from the fibers'
@@ -103,7 +101,6 @@ pub fn join_across_glints(
     if patches.info.len() > MAX_PATCHES {
         return 0;
     }
-    let reach = REACH_PX;
     let mut filled = 0;
     for (k, info) in patches.info.iter().enumerate() {
         if info.pixel_count < MIN_GLINT_PIXELS {
@@ -122,14 +119,12 @@ pub fn join_across_glints(
             continue;
         }
         let mut contacts: Vec<Contact> = Vec::new();
-        let (x0, y0) = (b.x.saturating_sub(reach), b.y.saturating_sub(reach));
+        let (x0, y0) = (b.x.saturating_sub(REACH_PX), b.y.saturating_sub(REACH_PX));
         let (x1, y1) = (
-            (b.x + b.width + reach).min(width),
-            (b.y + b.height + reach).min(height),
+            (b.x + b.width + REACH_PX).min(width),
+            (b.y + b.height + REACH_PX).min(height),
         );
-        let Some(near) = Reach::around(&own, [x0, y0], [x1, y1], reach) else {
-            continue;
-        };
+        let near = Reach::around(&own, [x0, y0], [x1, y1], REACH_PX);
         for y in y0..y1 {
             for x in x0..x1 {
                 let object = labels[y * width + x];
@@ -153,9 +148,7 @@ pub fn join_across_glints(
         }
         // The object's own direction beyond the glint, from its pixels near where it touches.
         let follows_axis = |c: &Contact| {
-            let piece_width = c.across.1 - c.across.0 + 1.0;
-            let radius =
-                (3.0 * piece_width.max(2.0 * shape.half_width)).max(MIN_DIRECTION_RADIUS_PX);
+            let radius = (3.0 * c.width().max(2.0 * shape.half_width)).max(MIN_DIRECTION_RADIUS_PX);
             let r = radius.ceil() as usize;
             let [cx, cy] = c.nearest.0;
             let mut near: Vec<[usize; 2]> = Vec::new();
@@ -182,7 +175,7 @@ pub fn join_across_glints(
             .filter(|c| {
                 // On the glint's axis, not beside it, and across much of its width.
                 let straddles = c.across.0 < 0.0 && c.across.1 > 0.0;
-                let covers = c.across.1 - c.across.0 + 1.0 >= MIN_COVER * 2.0 * shape.half_width;
+                let covers = c.width() >= MIN_COVER * 2.0 * shape.half_width;
                 straddles && covers && (c.along.0 <= -end || c.along.1 >= end) && follows_axis(c)
             })
             .collect();
@@ -200,12 +193,11 @@ pub fn join_across_glints(
         }
         for c in pieces {
             let (from, to) = c.nearest;
-            let radius = 0.5 * (c.across.1 - c.across.0 + 1.0);
             draw_bar(
                 mask,
                 [from[0] as f64, from[1] as f64],
                 [to[0] as f64, to[1] as f64],
-                radius,
+                0.5 * c.width(),
             );
         }
         filled += 1;
@@ -216,7 +208,7 @@ pub fn join_across_glints(
 /// The pixels of `grey`'s image outside `mask` that are glare, or `None` when none is.
 fn glare_outside(mask: &Mask, grey: &GreyLevels) -> Option<Mask> {
     // A noise-free image measures no deviation; its background is still not glare.
-    let limit = GLARE_SIGMAS * grey.sigma.max(MIN_SIGMA);
+    let limit = GLARE_SIGMAS * grey.sigma.max(f64::from(MIN_NOISE_SIGMA));
     let is_glare = |unit: f64| -grey.polarity.towards_fibers(unit, grey.background) >= limit;
     let mut glare = Mask::new(mask.width, mask.height);
     let mut any = false;
@@ -254,18 +246,15 @@ struct Reach {
 
 impl Reach {
     /// The growth of `patch` within the window from `origin` to `end` (exclusive) by up to
-    /// `steps` steps; `None` when the patch has no pixel in it.
-    fn around(
-        patch: &[[usize; 2]],
-        origin: [usize; 2],
-        end: [usize; 2],
-        steps: usize,
-    ) -> Option<Reach> {
+    /// `steps` steps.
+    fn around(patch: &[[usize; 2]], origin: [usize; 2], end: [usize; 2], steps: usize) -> Reach {
         let (width, height) = (end[0] - origin[0], end[1] - origin[1]);
         let mut from = vec![None; width * height];
         let mut frontier: Vec<[usize; 2]> = Vec::new();
         for &[x, y] in patch {
-            let (u, v) = (x.checked_sub(origin[0])?, y.checked_sub(origin[1])?);
+            let (Some(u), Some(v)) = (x.checked_sub(origin[0]), y.checked_sub(origin[1])) else {
+                continue;
+            };
             if u < width && v < height {
                 from[v * width + u] = Some([x, y]);
                 frontier.push([u, v]);
@@ -286,11 +275,11 @@ impl Reach {
             }
             frontier = next;
         }
-        Some(Reach {
+        Reach {
             origin,
             width,
             from,
-        })
+        }
     }
 
     /// The patch pixel that `(x, y)` was reached from, if it was.
@@ -327,6 +316,11 @@ impl Contact {
             nearest: ([0, 0], [0, 0]),
             distance: f64::INFINITY,
         }
+    }
+
+    /// How far across the glint it touches it, px.
+    fn width(&self) -> f64 {
+        self.across.1 - self.across.0 + 1.0
     }
 
     fn add(&mut self, along: f64, across: f64, distance: f64, at: [usize; 2], to: [usize; 2]) {

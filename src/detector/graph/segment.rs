@@ -48,6 +48,9 @@ use crate::detector::threshold::{
 };
 use crate::detector::{DetectorConfig, GrayImage, Mask, Polarity};
 
+/// The least noise deviation a level is measured against, unit intensity (a quarter of an 8-bit
+/// level): a noise-free image measures none.
+pub const MIN_NOISE_SIGMA: f32 = 1.0 / 1024.0;
 /// Side of the blocks whose medians form the coarse background grid, px.
 pub const BLOCK: usize = 16;
 /// Side of the median window over the grid, blocks (144 px at [`BLOCK`] 16: wider than any
@@ -286,7 +289,7 @@ impl NoiseLevel {
     /// The noise deviation, kept away from zero: noise-free flat images have no faint fibers to
     /// find.
     fn sigma_above_zero(&self) -> f32 {
-        self.sigma.max(1.0 / 1024.0)
+        self.sigma.max(MIN_NOISE_SIGMA)
     }
 
     fn of(values: &[f32]) -> NoiseLevel {
