@@ -185,6 +185,9 @@ fn is_strand(
         (NodeKind::Junction, NodeKind::End) => branch.start,
         _ => return true,
     };
+    if super::prune::crosses_on(graph, b, distance, params) {
+        return true;
+    }
     let junction_width = super::prune::junction_width(graph, junction, distance);
     let mean_width = branch
         .path
@@ -513,15 +516,24 @@ mod tests {
         assert!(spans.iter().any(|d| d[0] > 280), "{spans:?}");
         assert!(spans.iter().any(|d| d[1] > 200), "{spans:?}");
 
-        // Arms of about 110 px under fibril_max_widths of 20 (220 px): they are strands only
-        // because they are as long as the shortest fiber.
+        // Under fibril_max_widths of 20 (220 px) the arms, about 110 px, are still strands: each
+        // carries the other on through the crossing at its width, the rest of a fiber lying
+        // across the thick one.
         let fibrils_to_20_widths = |min_fiber_length_px| GraphParams {
             fibril_max_widths: 20.0,
             min_fiber_length_px,
             ..GraphParams::default()
         };
-        let (e, _) = judge_with(&f, &s, &fibrils_to_20_widths(40.0));
+        let (e, _) = judge_with(&f, &s, &fibrils_to_20_widths(0.0));
         assert_eq!(e.strands.map(|st| st.len()), Some(2));
+        // Two such arms that leave the thick fiber apart carry nothing on: they are strands
+        // only because they are as long as the shortest fiber.
+        let (mut f, mut s) = (Mask::new(320, 240), Mask::new(320, 240));
+        segment(&mut f, &mut s, [10.0, 120.0], [310.0, 120.0], 5.0);
+        segment(&mut f, &mut s, [120.0, 10.0], [120.0, 120.0], 2.0);
+        segment(&mut f, &mut s, [200.0, 120.0], [200.0, 230.0], 2.0);
+        let (e, _) = judge_with(&f, &s, &fibrils_to_20_widths(40.0));
+        assert!(e.entangled(), "{e:?}");
         let (e, _) = judge_with(&f, &s, &fibrils_to_20_widths(0.0));
         assert!(!e.entangled(), "{e:?}");
     }

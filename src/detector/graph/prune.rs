@@ -94,9 +94,13 @@ pub fn prune(skeleton: &Mask, distance: &DistanceMap, params: &GraphParams) -> P
         doomed.extend(fibrils);
         doomed.sort_unstable();
         doomed.dedup();
+        doomed.retain(|&b| !crosses_on(&graph, b, distance, params));
         if doomed.is_empty() {
             doomed = (0..graph.branches.len())
-                .filter(|&b| is_spur(&graph, b, distance, params.spur_factor))
+                .filter(|&b| {
+                    is_spur(&graph, b, distance, params.spur_factor)
+                        && !crosses_on(&graph, b, distance, params)
+                })
                 .collect();
         }
         if doomed.is_empty() || doomed.len() == graph.branches.len() {
@@ -260,6 +264,90 @@ fn remove_branches(skeleton: &mut Mask, graph: &SkeletonGraph, branches: &[usize
             }
         }
     }
+}
+
+/// Whether end branch `b` is the rest of a fiber that crosses another one at its junction: the
+/// stretch of a fiber lying across a second one that sticks out beyond it, short as it is. It
+/// gets past the crossing (it is longer than the junction's width), it carries on, within
+/// `crossing_max_turn_deg`, a branch on the other side of the crossing whose width it matches
+/// (each at least `fibril_width_ratio` of the other's), and two more branches meet there, the
+/// fiber crossed; all three are long (`strand_min_widths` of the junction's width, or run on to
+/// another junction). A fibril leaves its fiber at an angle and far thinner; a blunt tip's two
+/// prongs meet only the body. The junction is taken with the junctions a short branch joins it
+/// to (`junction_merge_widths`): thinning splits a crossing in two.
+pub(super) fn crosses_on(
+    graph: &SkeletonGraph,
+    b: usize,
+    distance: &DistanceMap,
+    params: &GraphParams,
+) -> bool {
+    let branch = &graph.branches[b];
+    let (junction, at_start) = match (graph.nodes[branch.start].kind, graph.nodes[branch.end].kind)
+    {
+        (NodeKind::End, NodeKind::Junction) => (branch.end, false),
+        (NodeKind::Junction, NodeKind::End) => (branch.start, true),
+        _ => return false,
+    };
+    let jw = junction_width(graph, junction, distance);
+    // Shorter, the branch does not get past the fiber it would cross: a prong of a blunt tip
+    // resting on it, or of the crossing's own outline.
+    if branch.length < jw {
+        return false;
+    }
+    // The junctions of the crossing, and the branches that join them.
+    let mut crossing = vec![junction];
+    let mut bridges = Vec::new();
+    for &c in &graph.nodes[junction].branches {
+        let other = graph.branches[c].other(junction);
+        if c != b
+            && other != junction
+            && graph.nodes[other].kind == NodeKind::Junction
+            && graph.branches[c].length
+                < params.junction_merge_widths * jw.max(junction_width(graph, other, distance))
+        {
+            crossing.push(other);
+            bridges.push(c);
+        }
+    }
+    // Every other branch end at the crossing, as a port leaving it.
+    let ports: Vec<super::entangle::Port> = crossing
+        .iter()
+        .flat_map(|&n| {
+            let bridges = &bridges;
+            graph.nodes[n].branches.iter().filter_map(move |&c| {
+                let other = &graph.branches[c];
+                (c != b && !bridges.contains(&c) && other.start != other.end)
+                    .then_some((c, other.start == n))
+            })
+        })
+        .collect();
+    // Branches of fibers through the crossing, not spurs or fibrils of their own.
+    let long = |&(c, _): &super::entangle::Port| {
+        let other = &graph.branches[c];
+        (graph.nodes[other.start].kind == NodeKind::Junction
+            && graph.nodes[other.end].kind == NodeKind::Junction)
+            || other.length >= params.strand_min_widths * jw
+    };
+    let long_ports: Vec<super::entangle::Port> = ports.iter().copied().filter(long).collect();
+    if long_ports.len() < 3 {
+        return false;
+    }
+    let (arm, arm_width) = super::entangle::port_direction(graph, (b, at_start), jw, distance);
+    let max_turn_cos = params.crossing_max_turn_deg.to_radians().cos();
+    let ratio = params.fibril_width_ratio;
+    long_ports.iter().any(|&port| {
+        let node = if port.1 {
+            graph.branches[port.0].start
+        } else {
+            graph.branches[port.0].end
+        };
+        let width = junction_width(graph, node, distance);
+        let (direction, continued_width) =
+            super::entangle::port_direction(graph, port, width, distance);
+        -(arm[0] * direction[0] + arm[1] * direction[1]) >= max_turn_cos
+            && arm_width >= ratio * continued_width
+            && continued_width >= ratio * arm_width
+    })
 }
 
 /// Whether branch `b` runs from an end point to a junction and is shorter than the rule allows.
@@ -465,5 +553,52 @@ mod tests {
         assert!(!pruned.skeleton.get(80, 20), "the fibril is gone");
         assert!(pruned.skeleton.get(68, 26), "the stub stays");
         assert_eq!(pruned.graph.branches.len(), 1);
+    }
+
+    /// A fiber 11 px wide along y = 30 (x 10..110) crossed at x = 60 by one `half * 2 + 1` px
+    /// wide that runs down to y = 100 and up to `arm_top`, with their centrelines.
+    fn crossing(half: usize, arm_top: usize) -> (Mask, Mask) {
+        let (mut fiber, mut skeleton) = bar(120, 110, 30, 5, 10, 110);
+        for y in arm_top..=100 {
+            skeleton.set(60, y, true);
+            for x in 60 - half..=60 + half {
+                fiber.set(x, y, true);
+            }
+        }
+        (fiber, skeleton)
+    }
+
+    #[test]
+    fn the_end_of_a_fiber_lying_across_another_is_no_spur() {
+        // It sticks out 14 px past the crossing: under the spur limit (1.5 of the crossing's
+        // 11 px) and thinner than a fibril of the component, yet as wide as the fiber it ends.
+        let (fiber, skeleton) = crossing(2, 16);
+        let pruned = prune(
+            &skeleton,
+            &euclidean_distance(&fiber),
+            &GraphParams::default(),
+        );
+        assert!(pruned.skeleton.get(60, 16), "the end stays");
+        assert_eq!(pruned.graph.end_count(), 4);
+    }
+
+    #[test]
+    fn a_fibril_or_a_stub_past_a_crossing_goes() {
+        let params = GraphParams::default();
+        // The same 14 px, one pixel wide: a fibril, far thinner than the fiber it would carry on.
+        let (mut fiber, skeleton) = crossing(2, 16);
+        for y in 16..25 {
+            for x in [58, 59, 61, 62] {
+                fiber.set(x, y, false);
+            }
+        }
+        let pruned = prune(&skeleton, &euclidean_distance(&fiber), &params);
+        assert!(!pruned.skeleton.get(60, 16), "the fibril goes");
+        // As wide as the fiber but only 8 px out of the crossing's centre: it does not get past
+        // the fiber it would cross.
+        let (fiber, skeleton) = crossing(2, 22);
+        let pruned = prune(&skeleton, &euclidean_distance(&fiber), &params);
+        assert!(!pruned.skeleton.get(60, 22), "the stub goes");
+        assert_eq!(pruned.graph.end_count(), 3);
     }
 }

@@ -489,6 +489,23 @@ mod with_thinning {
     }
 
     #[test]
+    fn a_fiber_lying_across_another_ends_where_it_sticks_out() {
+        // A fiber 7 px wide rests across one 13 px wide and sticks out 12 px beyond its far
+        // edge: shorter than the spur rule allows at the crossing, and thinner than a fibril of
+        // the wide one, yet it is the thin fiber's end, not a tail.
+        let wide = [[10.0, 40.0], [150.0, 40.0]];
+        let thin = [[50.0, 130.0], [70.0, 21.0]];
+        let d = draw(160, 140, &[(&wide, 6.5), (&thin, 3.5)]);
+        let fibers = analyse_thinned(&d);
+        assert_eq!(fibers.len(), 2);
+        let resting = fibers
+            .iter()
+            .find(|f| dist(f.ends_px[0], thin[0]).min(dist(f.ends_px[1], thin[0])) < 3.0)
+            .expect("the thin fiber");
+        assert_ends(resting, [thin[0], thin[1]], 2.0);
+    }
+
+    #[test]
     fn border_end_is_marked() {
         let line = [[-20.0, 30.0], [70.0, 40.0]];
         let d = draw(100, 60, &[(&line, 3.5)]);
