@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The whole test suite on a fresh machine: installs what the tests need
 # (Python venv with the ROS 2 wheels and rosbags, the fiber_ends_msgs
-# package built against them), checks style, then runs every test.
+# package built against them), checks style and the API docs' links, then
+# runs every test.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -18,4 +19,6 @@ bash tests/support/setup_python_env.sh
 
 cargo fmt --check
 cargo clippy --release --all-targets -- -D warnings
+# Broken or private links in the API documentation fail too.
+RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --quiet
 cargo test --release

@@ -25,7 +25,7 @@ impl std::fmt::Display for PointSide {
 /// Why a calibration was refused, or a mapping could not be computed.
 ///
 /// Correspondence indices are 0-based positions in the slice given to
-/// [`fit`](super::fit); the command line turns them into CSV line numbers.
+/// [`fit`](fn@super::fit::fit); the command line turns them into CSV line numbers.
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrationError {
     #[error("cannot read calibration file {path}: {source}")]

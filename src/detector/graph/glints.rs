@@ -30,10 +30,10 @@ pub const REACH_PX: usize = 8;
 /// before and one after it.
 const END_SHARE: f64 = 0.5;
 /// Share of the glint's width across which a piece must touch it.
-const MIN_COVER: f64 = 0.5;
+pub const MIN_COVER: f64 = 0.5;
 /// Largest angle between a glint's axis and the direction of a piece ending at it, degrees: a
 /// glint on a curved fiber bends with it.
-const MAX_TURN_DEG: f64 = 35.0;
+pub const MAX_TURN_DEG: f64 = 35.0;
 /// A piece's direction is measured within three of its widths of where it touches the glint,
 /// and at least this far, px: enough of it to be longer than wide.
 const MIN_DIRECTION_RADIUS_PX: f64 = 12.0;

@@ -19,7 +19,7 @@ use crate::detector::Polarity;
 
 /// Mask width, in strand widths, under which a centreline pixel is on the strand alone and not
 /// inside the other fiber's band.
-const OWN_BAND_WIDTHS: f64 = 1.5;
+pub const OWN_BAND_WIDTHS: f64 = 1.5;
 /// Beyond the strand's half width, px, where the samples beside its axis are taken: clear of
 /// the strand's blurred edge.
 const SIDE_CLEARANCE_PX: f64 = 1.5;

@@ -84,6 +84,8 @@ pub fn prune_spurs(skeleton: &Mask, distance: &DistanceMap, spur_factor: f64) ->
 /// is a tail and goes, however long it is. Length alone would get this wrong: a tail leaving
 /// near the tip is often longer than the stub of body beyond its junction. Then the spur rule
 /// of [`prune_spurs`] runs as there. Each round applies one of the two rules, forks first.
+/// Neither rule takes the stretch of a fiber lying across another that sticks out beyond it
+/// (`crosses_on`): it is that fiber's end.
 pub fn prune(skeleton: &Mask, distance: &DistanceMap, params: &GraphParams) -> Pruned {
     let mut skeleton = skeleton.clone();
     let mut removed_spurs = 0;

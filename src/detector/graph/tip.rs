@@ -116,7 +116,7 @@ pub fn end_tangent(centreline: &[[usize; 2]], fit_length: f64) -> Option<[f64; 2
 /// fiber's core when the square of half side `max(1, width / CORE_WIDTHS_PER_PX)` around it lies
 /// in the mask. A fibril tail a few pixels wide is then rim, not core, however wide the fiber is,
 /// while a thin fiber keeps a core of its own (its 3x3 neighbourhoods).
-const CORE_WIDTHS_PER_PX: f64 = 8.0;
+pub const CORE_WIDTHS_PER_PX: f64 = 8.0;
 
 /// How many pixels beyond the core's rim (as thick as the core's half side) the end-face search
 /// may walk: enough for the rim of the body, too few to run out along a fibril tail.
@@ -124,7 +124,7 @@ const MAX_THIN_RUN: usize = 1;
 
 /// Pixels beyond half the fiber's width from the end's axis where an end face may still lie (the
 /// tangent is a few degrees off, edges are rasterised).
-const CORRIDOR_SLACK: f64 = 1.5;
+pub const CORRIDOR_SLACK: f64 = 1.5;
 
 /// Marching step along the tangent, pixels; the crossing is then refined by bisection.
 const STEP: f64 = 0.25;
