@@ -19,6 +19,8 @@ bash tests/support/setup_python_env.sh
 
 cargo fmt --check
 cargo clippy --release --all-targets -- -D warnings
-# Broken or private links in the API documentation fail too.
+# Broken links in the documentation fail too: in the public API (where a link to
+# a private item is broken as well), and with the private items documented.
 RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --quiet
+RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --document-private-items --quiet
 cargo test --release

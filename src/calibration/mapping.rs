@@ -338,7 +338,7 @@ pub struct Residual {
     pub table_m: f64,
 }
 
-/// A validated calibration, ready to map. Built only by [`validate`](super::validate), so every
+/// A validated calibration, ready to map. Built only by [`validate`](fn@super::validate), so every
 /// instance has passed every check.
 #[derive(Clone, Debug)]
 pub struct Calibration {

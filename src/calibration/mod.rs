@@ -7,7 +7,7 @@
 //! named gripper frame. The conventions are spelled out in [`mapping`].
 //!
 //! Calibrations live in a YAML file holding several named ones (e.g. one per zoom setting);
-//! [`CalibrationSet`] loads it with every entry checked by [`validate`], and saves it
+//! [`CalibrationSet`] loads it with every entry checked by [`validate`](fn@validate), and saves it
 //! atomically. A pure library: no ROS, no clocks, no printing.
 
 pub mod distortion;

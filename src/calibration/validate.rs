@@ -2,7 +2,7 @@
 //!
 //! [`validate`] turns a [`CalibrationSpec`] into a usable [`Calibration`] or refuses it with
 //! the first reason found. [`CalibrationSet::load`](super::CalibrationSet::load) calls it for
-//! every entry of a file and [`fit`](super::fit) calls it on its result, so a calibration that
+//! every entry of a file and [`fit`](fn@super::fit) calls it on its result, so a calibration that
 //! would be refused at start-up can never be produced by a fit either.
 
 use nalgebra::Matrix3;

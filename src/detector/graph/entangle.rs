@@ -170,7 +170,8 @@ impl Clusters {
 /// Whether branch `b` can be part of a fiber: anything but an end branch shorter than
 /// `strand_min_widths` widths at its junction, or thinner than `fibril_width_ratio` of the
 /// component's median width and shorter both than `fibril_max_widths` of it and than the shortest
-/// fiber (a fibril).
+/// fiber (a fibril). An end branch that is the rest of a fiber lying across another
+/// ([`crosses_on`](super::prune::crosses_on)) is one, however short.
 fn is_strand(
     graph: &SkeletonGraph,
     b: usize,

@@ -594,7 +594,7 @@ impl CoarseBackground {
     /// The bilinear interpolation is separated: every grid row is interpolated along the
     /// columns once, and each image row blends the two interpolated grid rows around it, so a
     /// pixel costs one blend, one division and one multiplication in loops the compiler
-    /// vectorizes ([`at`](Self::at) per pixel cost more than the rest of the graph pipeline).
+    /// vectorizes (the test-only `at` per pixel cost more than the rest of the graph pipeline).
     fn flatten(&self, image: &GrayImage) -> GrayImage {
         let mean = self.values.iter().sum::<f32>() / self.values.len() as f32;
         let (w, h) = (image.width(), image.height());
