@@ -179,16 +179,10 @@ fn is_strand(
     median_width: f64,
     params: &GraphParams,
 ) -> bool {
-    let branch = &graph.branches[b];
-    let kinds = (graph.nodes[branch.start].kind, graph.nodes[branch.end].kind);
-    let junction = match kinds {
-        (NodeKind::End, NodeKind::Junction) => branch.end,
-        (NodeKind::Junction, NodeKind::End) => branch.start,
-        _ => return true,
-    };
-    if super::prune::crosses_on(graph, b, distance, params) {
+    let Some((junction, _)) = graph.end_branch_junction(b) else {
         return true;
-    }
+    };
+    let branch = &graph.branches[b];
     let junction_width = super::prune::junction_width(graph, junction, distance);
     let mean_width = branch
         .path
@@ -198,12 +192,24 @@ fn is_strand(
         / branch.path.len() as f64;
     // A thin end branch too long for a fibril is a thin fiber's arm, as the pruning judges it.
     let thin = mean_width < params.fibril_width_ratio * median_width;
-    branch.length >= params.strand_min_widths * junction_width
-        && (!thin || super::prune::outgrows_fibrils(branch.length, median_width, params))
+    // The crossing-arm test reads the branches around the junction: only for an end branch
+    // the rules above would leave out.
+    (branch.length >= params.strand_min_widths * junction_width
+        && (!thin || super::prune::outgrows_fibrils(branch.length, median_width, params)))
+        || super::prune::crosses_on(graph, b, distance, params)
 }
 
 /// One end of a branch at a junction: the branch, and whether it is the branch's start.
 pub(super) type Port = (usize, bool);
+
+/// The node a port is at.
+pub(super) fn port_node(graph: &SkeletonGraph, (b, at_start): Port) -> usize {
+    if at_start {
+        graph.branches[b].start
+    } else {
+        graph.branches[b].end
+    }
+}
 
 /// Direction leaving the junction along a branch, and the fiber width there: the chord over the
 /// stretch from half a junction width to two more widths along the branch, where the junction's
@@ -288,20 +294,13 @@ fn resolve(
             }
         }
     }
-    let node_of_port = |(b, at_start): Port| {
-        if at_start {
-            graph.branches[b].start
-        } else {
-            graph.branches[b].end
-        }
-    };
     // partner[port] = the port the fiber continues through.
     let mut partner: std::collections::HashMap<Port, Port> = std::collections::HashMap::new();
     for ports in ports_of.values() {
         let dirs: Vec<([f64; 2], f64)> = ports
             .iter()
             .map(|&p| {
-                let jw = super::prune::junction_width(graph, node_of_port(p), distance);
+                let jw = super::prune::junction_width(graph, port_node(graph, p), distance);
                 port_direction(graph, p, jw, distance)
             })
             .collect();
@@ -341,7 +340,7 @@ fn resolve(
             continue;
         }
         for port in [(b, true), (b, false)] {
-            let node = node_of_port(port);
+            let node = port_node(graph, port);
             let kind = graph.nodes[node].kind;
             if kind == NodeKind::End || (kind == NodeKind::Junction && !partner.contains_key(&port))
             {
@@ -368,7 +367,7 @@ fn resolve(
                     forward = next_at_start;
                 }
                 _ => {
-                    end_node = node_of_port(arrival);
+                    end_node = port_node(graph, arrival);
                     break;
                 }
             }

@@ -3,6 +3,7 @@
 //! pruning).
 
 use super::distance::DistanceMap;
+use super::entangle::{port_direction, port_node, Port};
 use super::skeleton_graph::{NodeKind, SkeletonGraph};
 use crate::detector::GraphParams;
 use crate::detector::Mask;
@@ -206,13 +207,13 @@ fn fibril_tails(graph: &SkeletonGraph, distance: &DistanceMap, params: &GraphPar
     let component_width = all_widths[all_widths.len() / 2];
     let mut tails = Vec::new();
     for (b, branch) in graph.branches.iter().enumerate() {
-        let (s, e) = (&graph.nodes[branch.start], &graph.nodes[branch.end]);
-        let (junction, from_junction): (usize, Vec<[usize; 2]>) = match (s.kind, e.kind) {
-            (NodeKind::End, NodeKind::Junction) => {
-                (branch.end, branch.path.iter().rev().copied().collect())
-            }
-            (NodeKind::Junction, NodeKind::End) => (branch.start, branch.path.clone()),
-            _ => continue,
+        let Some((junction, at_start)) = graph.end_branch_junction(b) else {
+            continue;
+        };
+        let from_junction: Vec<[usize; 2]> = if at_start {
+            branch.path.clone()
+        } else {
+            branch.path.iter().rev().copied().collect()
         };
         // Tips taper, so the junction next to one is narrower than the fiber: the length limit
         // is in widths of the fiber.
@@ -283,13 +284,10 @@ pub(super) fn crosses_on(
     distance: &DistanceMap,
     params: &GraphParams,
 ) -> bool {
-    let branch = &graph.branches[b];
-    let (junction, at_start) = match (graph.nodes[branch.start].kind, graph.nodes[branch.end].kind)
-    {
-        (NodeKind::End, NodeKind::Junction) => (branch.end, false),
-        (NodeKind::Junction, NodeKind::End) => (branch.start, true),
-        _ => return false,
+    let Some((junction, at_start)) = graph.end_branch_junction(b) else {
+        return false;
     };
+    let branch = &graph.branches[b];
     let jw = junction_width(graph, junction, distance);
     // Shorter, the branch does not get past the fiber it would cross: a prong of a blunt tip
     // resting on it, or of the crossing's own outline.
@@ -311,41 +309,31 @@ pub(super) fn crosses_on(
             bridges.push(c);
         }
     }
-    // Every other branch end at the crossing, as a port leaving it.
-    let ports: Vec<super::entangle::Port> = crossing
+    // Every other branch end at the crossing that belongs to a fiber through it, not to a spur
+    // or a fibril of its own, as a port leaving the crossing.
+    let long_ports: Vec<Port> = crossing
         .iter()
         .flat_map(|&n| {
             let bridges = &bridges;
             graph.nodes[n].branches.iter().filter_map(move |&c| {
                 let other = &graph.branches[c];
-                (c != b && !bridges.contains(&c) && other.start != other.end)
+                let long = (graph.nodes[other.start].kind == NodeKind::Junction
+                    && graph.nodes[other.end].kind == NodeKind::Junction)
+                    || other.length >= params.strand_min_widths * jw;
+                (c != b && !bridges.contains(&c) && other.start != other.end && long)
                     .then_some((c, other.start == n))
             })
         })
         .collect();
-    // Branches of fibers through the crossing, not spurs or fibrils of their own.
-    let long = |&(c, _): &super::entangle::Port| {
-        let other = &graph.branches[c];
-        (graph.nodes[other.start].kind == NodeKind::Junction
-            && graph.nodes[other.end].kind == NodeKind::Junction)
-            || other.length >= params.strand_min_widths * jw
-    };
-    let long_ports: Vec<super::entangle::Port> = ports.iter().copied().filter(long).collect();
     if long_ports.len() < 3 {
         return false;
     }
-    let (arm, arm_width) = super::entangle::port_direction(graph, (b, at_start), jw, distance);
+    let (arm, arm_width) = port_direction(graph, (b, at_start), jw, distance);
     let max_turn_cos = params.crossing_max_turn_deg.to_radians().cos();
     let ratio = params.fibril_width_ratio;
     long_ports.iter().any(|&port| {
-        let node = if port.1 {
-            graph.branches[port.0].start
-        } else {
-            graph.branches[port.0].end
-        };
-        let width = junction_width(graph, node, distance);
-        let (direction, continued_width) =
-            super::entangle::port_direction(graph, port, width, distance);
+        let width = junction_width(graph, port_node(graph, port), distance);
+        let (direction, continued_width) = port_direction(graph, port, width, distance);
         -(arm[0] * direction[0] + arm[1] * direction[1]) >= max_turn_cos
             && arm_width >= ratio * continued_width
             && continued_width >= ratio * arm_width
@@ -354,14 +342,9 @@ pub(super) fn crosses_on(
 
 /// Whether branch `b` runs from an end point to a junction and is shorter than the rule allows.
 fn is_spur(graph: &SkeletonGraph, b: usize, distance: &DistanceMap, spur_factor: f64) -> bool {
-    let branch = &graph.branches[b];
-    let (s, e) = (&graph.nodes[branch.start], &graph.nodes[branch.end]);
-    let junction = match (s.kind, e.kind) {
-        (NodeKind::End, NodeKind::Junction) => branch.end,
-        (NodeKind::Junction, NodeKind::End) => branch.start,
-        _ => return false,
-    };
-    branch.length < spur_factor * junction_width(graph, junction, distance)
+    graph.end_branch_junction(b).is_some_and(|(junction, _)| {
+        graph.branches[b].length < spur_factor * junction_width(graph, junction, distance)
+    })
 }
 
 #[cfg(test)]

@@ -247,6 +247,17 @@ impl SkeletonGraph {
         graph
     }
 
+    /// The junction of branch `b` when it is an end branch, from an end point to a junction,
+    /// and whether the junction is the branch's start; `None` for any other branch.
+    pub fn end_branch_junction(&self, b: usize) -> Option<(usize, bool)> {
+        let branch = &self.branches[b];
+        match (self.nodes[branch.start].kind, self.nodes[branch.end].kind) {
+            (NodeKind::End, NodeKind::Junction) => Some((branch.end, false)),
+            (NodeKind::Junction, NodeKind::End) => Some((branch.start, true)),
+            _ => None,
+        }
+    }
+
     /// Number of end-point nodes.
     pub fn end_count(&self) -> usize {
         self.nodes
