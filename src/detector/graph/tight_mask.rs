@@ -11,8 +11,11 @@
 //! contrast (its [`BODY_PERCENTILE`] pixel). A fibril tail, under a pixel or two wide, shows
 //! well under that share once blurred, and falls away; the fiber's edge sits near its half
 //! maximum, where a sharp mask would put it. Where the object falls apart into more than one
-//! sizeable piece at that level (a fiber fading in its middle, or two fibers of different
-//! contrast), it keeps its grown mask, so that no fiber is lost or split.
+//! sizeable piece at that level (a glint on a wet fiber, a fiber fading in its middle), the
+//! pieces are joined across the gap by the grown pixels near two of them, so the flanks and
+//! tips away from the gap stay tight. Where that cannot join them, or the grown mask reaches
+//! far from every piece (a second fiber of lower contrast), the object keeps its grown mask, so
+//! that no fiber is lost or split.
 
 use crate::detector::components::Components;
 use crate::detector::Mask;
@@ -87,16 +90,32 @@ pub fn tighten(grown: &Mask, contrast: &[f32], sigma: f32) -> Mask {
     };
     let pieces = Components::label(&tight);
     let kept = kept_pieces(&objects, &pieces);
-    let data = objects
+    let mut data: Vec<bool> = objects
         .labels
         .iter()
         .zip(&pieces.labels)
-        .map(|(&object, &piece)| match (object, kept[object as usize]) {
+        .map(|(&object, &piece)| match (object, &kept[object as usize]) {
             (0, _) => false,
-            (_, Some(only)) => piece == only,
-            (_, None) => true,
+            (_, Kept::One(only)) => piece == *only,
+            (_, Kept::Grown | Kept::Several(_)) => true,
         })
         .collect();
+    for (k, kept) in kept.iter().enumerate().skip(1) {
+        if let Kept::Several(sizeable) = kept {
+            let bbox = &objects.info[k - 1].bbox;
+            let Some(joined) = joined_pieces(&objects, &pieces, k as u32, sizeable) else {
+                continue;
+            };
+            for y in 0..bbox.height {
+                for x in 0..bbox.width {
+                    let i = (bbox.y + y) * grown.width + bbox.x + x;
+                    if objects.labels[i] == k as u32 {
+                        data[i] = joined[y * bbox.width + x];
+                    }
+                }
+            }
+        }
+    }
     Mask {
         width: grown.width,
         height: grown.height,
@@ -130,9 +149,19 @@ fn edge_levels(objects: &Components, contrast: &[f32], floor: f32) -> Vec<f32> {
         .collect()
 }
 
-/// For each object label (index 0 unused), the one piece of its tight mask it keeps, or `None`
-/// when it keeps its grown mask (it has no tight piece, or several sizeable ones).
-fn kept_pieces(objects: &Components, pieces: &Components) -> Vec<Option<u32>> {
+/// What an object keeps of its tight mask.
+#[derive(Clone, Debug, PartialEq)]
+enum Kept {
+    /// Its one sizeable piece.
+    One(u32),
+    /// Several sizeable pieces (these labels), to be joined across their gaps.
+    Several(Vec<u32>),
+    /// Its grown mask: it has no tight piece.
+    Grown,
+}
+
+/// For each object label (index 0 unused), what it keeps of its tight mask.
+fn kept_pieces(objects: &Components, pieces: &Components) -> Vec<Kept> {
     let mut object_of_piece = vec![0u32; pieces.info.len()];
     for (&object, &piece) in objects.labels.iter().zip(&pieces.labels) {
         if piece != 0 {
@@ -143,25 +172,125 @@ fn kept_pieces(objects: &Components, pieces: &Components) -> Vec<Option<u32>> {
     for (info, &object) in pieces.info.iter().zip(&object_of_piece) {
         tight_pixels[object as usize] += info.pixel_count;
     }
-    let mut largest: Vec<Option<(usize, u32)>> = vec![None; objects.info.len() + 1];
-    let mut sizeable = vec![0usize; objects.info.len() + 1];
+    let mut sizeable: Vec<Vec<u32>> = vec![Vec::new(); objects.info.len() + 1];
     for (k, (info, &object)) in pieces.info.iter().zip(&object_of_piece).enumerate() {
         let object = object as usize;
         if info.pixel_count as f32 >= PIECE_SHARE * tight_pixels[object] as f32 {
-            sizeable[object] += 1;
-        }
-        if largest[object].is_none_or(|(size, _)| info.pixel_count > size) {
-            largest[object] = Some((info.pixel_count, k as u32 + 1));
+            sizeable[object].push(k as u32 + 1);
         }
     }
-    largest
-        .iter()
-        .zip(&sizeable)
-        .map(|(largest, &count)| match largest {
-            Some((_, piece)) if count == 1 => Some(*piece),
-            _ => None,
+    sizeable
+        .into_iter()
+        .map(|pieces| match pieces.len() {
+            0 => Kept::Grown,
+            1 => Kept::One(pieces[0]),
+            _ => Kept::Several(pieces),
         })
         .collect()
+}
+
+/// How far, in widths of its tight pieces, a grown pixel may lie from two of them to join them:
+/// a glint or a fading stretch a few widths long between two parts of one fiber is filled
+/// across, while the fiber's flanks and tips further from the gap keep the tight edge.
+pub const GAP_REACH_WIDTHS: f64 = 2.0;
+/// How far, in widths, a grown pixel may lie from every tight piece before the object keeps its
+/// grown mask: such a pixel belongs to a part under the edge level, a second fiber fainter
+/// than the first, which the tight mask would lose.
+pub const UNREPRESENTED_WIDTHS: f64 = 4.0;
+
+/// The mask, over the bounding box of object `object` (row by row, the box's width), that
+/// joins its sizeable tight pieces `sizeable`: their pixels and the grown pixels within
+/// [`GAP_REACH_WIDTHS`] of two of them, along paths inside the object. `None` when that leaves
+/// them apart (a gap too long to fill without a fat mask), or when some grown pixel lies
+/// further than [`UNREPRESENTED_WIDTHS`] from all of them; then the object keeps its grown
+/// mask, so that no fiber is lost or split.
+fn joined_pieces(
+    objects: &Components,
+    pieces: &Components,
+    object: u32,
+    sizeable: &[u32],
+) -> Option<Vec<bool>> {
+    let bbox = &objects.info.get(object as usize - 1)?.bbox;
+    let (w, h) = (bbox.width, bbox.height);
+    let global = |x: usize, y: usize| (bbox.y + y) * objects.width + bbox.x + x;
+    let in_object: Vec<bool> = (0..w * h)
+        .map(|i| objects.labels[global(i % w, i / w)] == object)
+        .collect();
+    let piece_at: Vec<u32> = (0..w * h)
+        .map(|i| {
+            let piece = pieces.labels[global(i % w, i / w)];
+            if in_object[i] && sizeable.contains(&piece) {
+                piece
+            } else {
+                0
+            }
+        })
+        .collect();
+    // Width of the pieces: twice their area over their boundary, exact for a long strip.
+    let area = piece_at.iter().filter(|&&p| p != 0).count();
+    let boundary = (0..w * h)
+        .filter(|&i| {
+            let (x, y) = (i % w, i / w);
+            piece_at[i] != 0
+                && (x == 0
+                    || y == 0
+                    || x + 1 == w
+                    || y + 1 == h
+                    || [i - 1, i + 1, i - w, i + w]
+                        .iter()
+                        .any(|&j| piece_at[j] != piece_at[i]))
+        })
+        .count();
+    let width = 2.0 * area as f64 / boundary.max(1) as f64;
+    let reach = (GAP_REACH_WIDTHS * width).ceil() as u32;
+    let unrepresented = (UNREPRESENTED_WIDTHS * width).ceil() as u32;
+    // Steps from each piece (8-connected, inside the object), and how many pieces lie within
+    // `reach` of each pixel.
+    let mut near = vec![0u8; w * h];
+    let mut nearest = vec![u32::MAX; w * h];
+    let mut steps = vec![u32::MAX; w * h];
+    for &piece in sizeable {
+        steps.fill(u32::MAX);
+        let mut frontier: Vec<usize> = (0..w * h).filter(|&i| piece_at[i] == piece).collect();
+        for &i in &frontier {
+            steps[i] = 0;
+        }
+        let mut d = 0;
+        while !frontier.is_empty() && d <= unrepresented {
+            for &i in &frontier {
+                nearest[i] = nearest[i].min(d);
+                if d <= reach {
+                    near[i] = near[i].saturating_add(1);
+                }
+            }
+            d += 1;
+            let mut next = Vec::new();
+            for &i in &frontier {
+                let (x, y) = (i % w, i / w);
+                for ny in y.saturating_sub(1)..(y + 2).min(h) {
+                    for nx in x.saturating_sub(1)..(x + 2).min(w) {
+                        let j = ny * w + nx;
+                        if in_object[j] && steps[j] == u32::MAX {
+                            steps[j] = d;
+                            next.push(j);
+                        }
+                    }
+                }
+            }
+            frontier = next;
+        }
+    }
+    if (0..w * h).any(|i| in_object[i] && nearest[i] > unrepresented) {
+        return None;
+    }
+    let joined = Mask {
+        width: w,
+        height: h,
+        data: (0..w * h)
+            .map(|i| piece_at[i] != 0 || (in_object[i] && near[i] >= 2))
+            .collect(),
+    };
+    (Components::label(&joined).info.len() == 1).then_some(joined.data)
 }
 
 #[cfg(test)]
@@ -196,9 +325,32 @@ mod tests {
     }
 
     #[test]
-    fn a_fiber_fading_in_its_middle_keeps_its_grown_mask() {
-        // Columns 12..18 are at a third of the body: the edge level would cut the fiber in two.
-        let (grown, contrast) = bar(30, 3..7, |x| if (12..18).contains(&x) { 0.3 } else { 1.0 });
+    fn a_short_fade_in_a_fibers_middle_is_bridged_and_the_rest_stays_tight() {
+        // Columns 18..22 are at a third of the body: the edge level cuts the fiber in two. The
+        // gap is filled, the flanks beside it too, and the flanks far from it stay out.
+        let (grown, contrast) = bar(40, 3..7, |x| if (18..22).contains(&x) { 0.3 } else { 1.0 });
+        let tight = tighten(&grown, &contrast, 0.01);
+        assert!((0..40).all(|x| (3..7).all(|y| tight.get(x, y))));
+        assert!(tight.get(20, 1) && tight.get(20, 8));
+        assert!(!tight.get(2, 1) && !tight.get(37, 8));
+        assert_eq!(Components::label(&tight).info.len(), 1);
+    }
+
+    #[test]
+    fn a_long_fade_in_a_fibers_middle_keeps_its_grown_mask() {
+        // 24 px at a third of the body, six widths: filling it would take the flanks along.
+        let (grown, contrast) = bar(120, 3..7, |x| if (48..72).contains(&x) { 0.3 } else { 1.0 });
+        assert_eq!(tighten(&grown, &contrast, 0.01), grown);
+    }
+
+    #[test]
+    fn a_fainter_part_far_from_the_pieces_keeps_the_grown_mask() {
+        // Two dark pieces with a short gap, and beyond them a long part at a third of their
+        // contrast (a fainter fiber touching them): the tight mask would lose it.
+        let (grown, contrast) = bar(120, 3..7, |x| match x {
+            0..40 | 44..70 => 1.0,
+            _ => 0.3,
+        });
         assert_eq!(tighten(&grown, &contrast, 0.01), grown);
     }
 
