@@ -3,7 +3,7 @@
 //! sections after it). Selected by `method: graph`.
 
 use super::bridge::bridge_cracks;
-use super::edge::{ground_beside, is_edge_ground};
+use super::edge::{ground_beside, is_edge_ground, is_endless_edge_ground};
 use super::faint_tip::{GreyLevels, BODY_SHARE, SMOOTHED_BODY_SHARE};
 use super::glints::join_across_glints;
 use super::holes::{fill_narrow_holes, widest_hole_px};
@@ -406,10 +406,11 @@ fn touch(a: &super::GraphFiber, b: &super::GraphFiber) -> bool {
     })
 }
 
-/// Whether `strand`, `width` px wide (its median width), narrower than a joining line
-/// (`joining_line_width_px`, 0 without a scale), lies between lighter and darker ground: the
-/// rim of a droplet or the edge of a water film ([`edge`](super::edge)), judged in `grey`'s
-/// image beside the objects of `mask`.
+/// Whether `strand`, `width` px wide (its median width), lies between lighter and darker
+/// ground: the rim of a droplet or the edge of a water film ([`edge`](super::edge)), judged in
+/// `grey`'s image beside the objects of `mask`. A strand narrower than a joining line
+/// (`joining_line_width_px`, 0 without a scale) is judged by [`is_edge_ground`]; one that runs
+/// from border to border, at any width, by [`is_endless_edge_ground`].
 fn is_edge(
     strand: &super::GraphFiber,
     width: f64,
@@ -417,11 +418,17 @@ fn is_edge(
     grey: Option<&GreyLevels>,
     mask: &Mask,
 ) -> bool {
-    let Some(grey) = grey.filter(|_| width < joining_line_width_px) else {
+    let endless = strand.border_ends == [true, true];
+    let Some(grey) = grey.filter(|_| endless || width < joining_line_width_px) else {
         return false;
     };
-    ground_beside(&strand.centreline_px, width, grey, mask)
-        .is_some_and(|ground| is_edge_ground(ground, grey))
+    ground_beside(&strand.centreline_px, width, grey, mask).is_some_and(|ground| {
+        if endless {
+            is_endless_edge_ground(ground, grey)
+        } else {
+            is_edge_ground(ground, grey)
+        }
+    })
 }
 
 /// Whether a strand whose median `width` is under the narrowest fiber's (`min_width_px`) is a
@@ -979,6 +986,37 @@ mod tests {
             ..config
         };
         assert_eq!(detect_graph(&scene(235), &unscaled).fibers.len(), 1);
+    }
+
+    #[test]
+    fn a_film_edge_from_border_to_border_is_no_fiber_and_a_fiber_cut_twice_is() {
+        // At 2 µm/px: a dark strand 10 px wide (20 µm, wider than a joining line) from the top
+        // edge to the bottom edge, on ground `left` beside it and 220 on its right, with noise
+        // of +-2 levels (a deviation of about 1.2).
+        let scene = |left: i32| {
+            let (w, h) = (300, 200);
+            let mut noise = crate::detector::test_noise::Lcg::new(11);
+            let pixels = (0..w * h)
+                .map(|i| {
+                    let x = i % w;
+                    let level = match x {
+                        0..145 => left,
+                        145..155 => 60,
+                        _ => 220,
+                    };
+                    (level + noise.levels(2)).clamp(0, 255) as u8
+                })
+                .collect();
+            GrayImage::from_u8(w, h, pixels).unwrap()
+        };
+        let config = at_two_micrometres(Default::default());
+        // A film's edge: its wetter side 4 levels lighter.
+        let d = detect_graph(&scene(224), &config);
+        assert!(d.fibers.is_empty(), "{:?}", d.fibers);
+        // The same strand on even ground is a fiber the border cuts at both ends.
+        let d = detect_graph(&scene(220), &config);
+        assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
+        assert_eq!(d.fibers[0].border_ends, Some([true, true]));
     }
 
     #[test]

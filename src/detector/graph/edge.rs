@@ -9,7 +9,9 @@
 //! a fiber; the ground beside it does. A fiber that runs along a droplet's rim, or lies half in
 //! it, is seen like that too, so only strands as thin as a line (narrower than
 //! `joining_line_width_um`) are judged. The walls of a hollow fiber have a darker ground on one
-//! side (the lumen), not a lighter one, and are kept.
+//! side (the lumen), not a lighter one, and are kept. A strand that runs from border to border
+//! offers no end to grasp, and the edge of a water film crosses the whole frame like that: it
+//! is judged at any width, by the step between its two grounds alone.
 
 use super::faint_tip::GreyLevels;
 use super::upper_median;
@@ -20,6 +22,9 @@ use crate::detector::Mask;
 pub const EDGE_GROUND_SIGMAS: f64 = 1.0;
 /// Noise deviations by which the ground on the two sides of an edge differs.
 pub const EDGE_STEP_SIGMAS: f64 = 1.5;
+/// Noise deviations by which the ground on the two sides of a strand that runs from border to
+/// border differs when it is an edge ([`is_endless_edge_ground`]).
+pub const ENDLESS_EDGE_STEP_SIGMAS: f64 = 1.0;
 /// Gap between a strand's side and the ground sampled beside it, px: the blur of its edge.
 pub const GROUND_GAP_PX: f64 = 4.0;
 /// Samples of ground needed on each side for a judgement.
@@ -107,6 +112,37 @@ pub fn is_edge_ground((left, right): (f64, f64), grey: &GreyLevels) -> bool {
     };
     let sigma = grey.sigma.max(1.0 / 255.0);
     lighter >= EDGE_GROUND_SIGMAS * sigma && lighter - other >= EDGE_STEP_SIGMAS * sigma
+}
+
+/// Whether the ground beside a strand with no end in the frame (it runs from border to border),
+/// `(left, right)` from [`ground_beside`], makes it an edge: the two sides differ by
+/// [`ENDLESS_EDGE_STEP_SIGMAS`] noise deviations. A fiber lies on the same ground on both
+/// sides; the edge of a water film parts a wetter ground from a drier one. Which side the
+/// flat-field correction leaves lighter than the background depends on how far the film
+/// reaches, so the step alone is judged, and at any width: Otsu's mask makes a dark film edge as
+/// wide as a fiber's. Such a strand offers no end to grasp, so a fiber lying along an edge that
+/// is lost to this rule costs no grasp.
+///
+/// ```
+/// use fiber_ends::detector::{GrayImage, Polarity};
+/// use fiber_ends::detector::graph::edge::is_endless_edge_ground;
+/// use fiber_ends::detector::graph::faint_tip::GreyLevels;
+/// let image = GrayImage::from_u8(1, 1, vec![0]).unwrap();
+/// let grey = GreyLevels {
+///     image: &image,
+///     background: 0.8,
+///     sigma: 0.02,
+///     polarity: Polarity::Dark,
+///     body_share: 0.5,
+/// };
+/// // The film's side a little lighter, the other a little darker than the background.
+/// assert!(is_endless_edge_ground((0.815, 0.79), &grey));
+/// // A fiber: the same ground on both sides, give or take the noise of the medians.
+/// assert!(!is_endless_edge_ground((0.795, 0.805), &grey));
+/// ```
+pub fn is_endless_edge_ground((left, right): (f64, f64), grey: &GreyLevels) -> bool {
+    let sigma = grey.sigma.max(1.0 / 255.0);
+    (left - right).abs() >= ENDLESS_EDGE_STEP_SIGMAS * sigma
 }
 
 #[cfg(test)]
