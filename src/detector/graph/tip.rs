@@ -223,12 +223,74 @@ pub fn extend_tip(
         width,
     )
     .filter(within_cap)
+    .map(|face| on_body_axis(component, in_view, start, direction, face, width))
     .unwrap_or(marched);
     TipExtension {
         tip,
         direction,
         extension: ((tip[0] - start[0]).powi(2) + (tip[1] - start[1]).powi(2)).sqrt(),
     }
+}
+
+/// How far behind the end face, in fiber widths, the body's chord gives the fiber's axis: close
+/// enough that the fiber has not turned away, far enough to be clear of a face cut at up to
+/// about 25 degrees.
+pub const AXIS_CHORD_BEHIND_WIDTHS: f64 = 0.25;
+/// Share of the fiber's width the chord there spans at a blunt end; a tapered tip is narrower,
+/// and its point is where its own mask narrows to, not the middle of a chord.
+pub const BLUNT_CHORD_SHARE: f64 = 0.8;
+/// Step across the axis when a chord is measured, px.
+const CHORD_STEP: f64 = 0.5;
+
+/// `face`, the end-face centre found ahead of `start` along the unit `direction`, moved across
+/// the axis to the middle of the body's chord [`AXIS_CHORD_BEHIND_WIDTHS`] behind it, when the
+/// end is blunt there ([`BLUNT_CHORD_SHARE`] of `width`). The end-face search averages the
+/// face's farthest pixels: an oblique cut face's protruding half, whose middle lies up to a
+/// quarter width off the axis, where the axis leaves the face. The chord's middle is on the
+/// axis whatever the face's angle and wherever thinning bent the centreline's last pixels. A
+/// face at the frame's edge (out of view within 2 px) is a cut by the border and stays.
+fn on_body_axis(
+    component: &Mask,
+    in_view: &dyn Fn(isize, isize) -> bool,
+    start: [f64; 2],
+    direction: [f64; 2],
+    face: [f64; 2],
+    width: f64,
+) -> [f64; 2] {
+    let (fx, fy) = (face[0].round() as isize, face[1].round() as isize);
+    if (-2..=2).any(|dy| (-2..=2).any(|dx| !in_view(fx + dx, fy + dy))) {
+        return face;
+    }
+    let ahead = (face[0] - start[0]) * direction[0] + (face[1] - start[1]) * direction[1];
+    let behind = (ahead - AXIS_CHORD_BEHIND_WIDTHS * width).max(0.0);
+    let centre = [
+        start[0] + behind * direction[0],
+        start[1] + behind * direction[1],
+    ];
+    let normal = [-direction[1], direction[0]];
+    // How far the mask reaches from the axis on each side of it.
+    let reach = |side: f64| {
+        let mut u = 0.0;
+        while u <= 2.0 * width
+            && bilinear(
+                component,
+                centre[0] + side * (u + CHORD_STEP) * normal[0],
+                centre[1] + side * (u + CHORD_STEP) * normal[1],
+            ) >= 0.5
+        {
+            u += CHORD_STEP;
+        }
+        side * (u + 0.5 * CHORD_STEP)
+    };
+    let (low, high) = (reach(-1.0), reach(1.0));
+    if high - low < BLUNT_CHORD_SHARE * width {
+        return face;
+    }
+    let middle = 0.5 * (low + high);
+    [
+        start[0] + ahead * direction[0] + middle * normal[0],
+        start[1] + ahead * direction[1] + middle * normal[1],
+    ]
 }
 
 /// How far `value` lies inside the frame's outer edge, which is half a pixel beyond the centre
@@ -527,6 +589,30 @@ mod tests {
     }
 
     #[test]
+    fn an_oblique_cut_face_ends_on_the_axis() {
+        // A bar 15 px wide (rows 3..=17, axis y = 10) cut at 18 degrees: the face runs from
+        // x = 20 on the top row to x = 24 on the bottom one. The axis leaves it at x = 22.3.
+        let mut bar = Mask::new(40, 21);
+        for y in 3..18 {
+            for x in 2..=(20 + (y - 3) / 3) {
+                bar.set(x, y, true);
+            }
+        }
+        let centreline = leftward(4..=14, 10);
+        let face = end_face_centre(&bar, &|_, _| true, [14, 10], [1.0, 0.0], 15.0, 15.0).unwrap();
+        assert!(
+            face[1] > 11.5,
+            "the face's farthest half lies off the axis: {face:?}"
+        );
+        let end = extend_tip(&bar, &|_, _| true, &centreline, 8.0, 14.0, 15.0);
+        assert!((end.tip[1] - 10.0).abs() <= 0.75, "{:?}", end.tip);
+        assert!((end.tip[0] - 22.3).abs() <= 2.0, "{:?}", end.tip);
+        // Where the bar is cut by the frame, the cut face stays as found.
+        let cut = extend_tip(&bar, &|x, _| x < 25, &centreline, 8.0, 14.0, 15.0);
+        assert!(cut.tip[1] > 11.5, "{:?}", cut.tip);
+    }
+
+    #[test]
     fn bilinear_half_level_is_on_pixel_edges() {
         let m = Mask::from_ascii(&["##..", "##.."]);
         assert_eq!(bilinear(&m, 1.5, 0.0), 0.5);
@@ -689,10 +775,11 @@ mod tests {
             .collect();
         let in_view = |x: isize, _: isize| x <= 41;
         let end = extend_tip(&m, &in_view, &centreline, 20.0, 40.0, 24.0);
-        let blind = extend_tip(&m, &|_, _| true, &centreline, 20.0, 40.0, 24.0);
+        let blind = end_face_centre(&m, &|_, _| true, centreline[0], end.direction, 41.0, 24.0)
+            .unwrap_or([0.0, 0.0]);
         // Within the 2 px border margin of the frame's edge (x = 41.5), where the end is then
         // moved to the middle of the cut face; blind to the frame it is not.
         assert!(41.5 - end.tip[0] <= 2.0, "{:?}", end.tip);
-        assert!(41.5 - blind.tip[0] > 2.0, "{:?}", blind.tip);
+        assert!(41.5 - blind[0] > 2.0, "{blind:?}");
     }
 }
