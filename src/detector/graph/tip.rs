@@ -131,7 +131,9 @@ const STEP: f64 = 0.25;
 
 /// Carries the end `centreline[0]` of a fiber `width` pixels wide to the middle of its end face
 /// ([`end_face_centre`], searched ahead along the tangent fitted over `fit_length` pixels of
-/// arc, at most `max_extension` pixels away). Where no end face is found, the end is marched
+/// arc, at most `max_extension` pixels away); at a blunt end, on the body's axis: the face's
+/// depth, the middle of the body's chord [`AXIS_CHORD_BEHIND_WIDTHS`] behind it, so that an
+/// oblique face does not pull the end aside. Where no end face is found, the end is marched
 /// along the tangent (bent by the measured curvature) to where the bilinear mask drops below
 /// 0.5. `component` must hold only the fiber's own component, so the tip never runs into a
 /// neighbour; `in_view(x, y)` tells the pixels of `component`'s frame that lie in the image (a
