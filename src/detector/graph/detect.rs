@@ -358,7 +358,7 @@ fn is_line_on_fibers(
         return false;
     }
     let narrower_than_all = |share: f64| touched.iter().all(|&(_, other)| width < share * other);
-    let endless = strand.border_ends == [true, true]
+    let endless = strand.runs_border_to_border()
         && strand.flags.contains(&FiberFlag::Crossing)
         && narrower_than_all(ENDLESS_LINE_WIDTH_SHARE);
     let thin_line = width < joining_line_width_px && narrower_than_all(LINE_ON_FIBER_WIDTH_SHARE);
@@ -418,7 +418,7 @@ fn is_edge(
     grey: Option<&GreyLevels>,
     mask: &Mask,
 ) -> bool {
-    let endless = strand.border_ends == [true, true];
+    let endless = strand.runs_border_to_border();
     let Some(grey) = grey.filter(|_| endless || width < joining_line_width_px) else {
         return false;
     };

@@ -110,7 +110,7 @@ pub fn is_edge_ground((left, right): (f64, f64), grey: &GreyLevels) -> bool {
     } else {
         (away(right), away(left))
     };
-    let sigma = grey.sigma.max(1.0 / 255.0);
+    let sigma = ground_sigma(grey);
     lighter >= EDGE_GROUND_SIGMAS * sigma && lighter - other >= EDGE_STEP_SIGMAS * sigma
 }
 
@@ -141,8 +141,14 @@ pub fn is_edge_ground((left, right): (f64, f64), grey: &GreyLevels) -> bool {
 /// assert!(!is_endless_edge_ground((0.795, 0.805), &grey));
 /// ```
 pub fn is_endless_edge_ground((left, right): (f64, f64), grey: &GreyLevels) -> bool {
-    let sigma = grey.sigma.max(1.0 / 255.0);
+    let sigma = ground_sigma(grey);
     (left - right).abs() >= ENDLESS_EDGE_STEP_SIGMAS * sigma
+}
+
+/// The noise deviation grounds are judged against: `grey`'s, and never under one grey level of
+/// an 8-bit image, so that a noise-free image does not make every faint step an edge.
+fn ground_sigma(grey: &GreyLevels) -> f64 {
+    grey.sigma.max(1.0 / 255.0)
 }
 
 #[cfg(test)]

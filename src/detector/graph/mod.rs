@@ -61,6 +61,11 @@ pub struct GraphFiber {
 }
 
 impl GraphFiber {
+    /// Whether both ends lie on the image border: the strand has no end in the frame.
+    pub fn runs_border_to_border(&self) -> bool {
+        self.border_ends == [true, true]
+    }
+
     /// Takes this fiber out of the tangle its component made: the component's other strands,
     /// `beside`, are no fibers (lines, fines), so it is an isolated fiber. Its grasp points are
     /// judged as an isolated fiber's, with `beside` as objects the clearance circle of

@@ -244,16 +244,16 @@ fn joined_pieces(
     let width = 2.0 * area as f64 / boundary.max(1) as f64;
     let reach = (GAP_REACH_WIDTHS * width).ceil() as u32;
     let unrepresented = (UNREPRESENTED_WIDTHS * width).ceil() as u32;
-    // Steps from each piece (8-connected, inside the object), and how many pieces lie within
-    // `reach` of each pixel.
+    // Breadth-first from each piece (8-connected, inside the object): the fewest steps from
+    // any piece, and how many pieces lie within `reach` steps of each pixel.
     let mut near = vec![0u8; w * h];
     let mut nearest = vec![u32::MAX; w * h];
-    let mut steps = vec![u32::MAX; w * h];
+    let mut seen = vec![false; w * h];
     for &piece in sizeable {
-        steps.fill(u32::MAX);
+        seen.fill(false);
         let mut frontier: Vec<usize> = (0..w * h).filter(|&i| piece_at[i] == piece).collect();
         for &i in &frontier {
-            steps[i] = 0;
+            seen[i] = true;
         }
         let mut d = 0;
         while !frontier.is_empty() && d <= unrepresented {
@@ -270,8 +270,8 @@ fn joined_pieces(
                 for ny in y.saturating_sub(1)..(y + 2).min(h) {
                     for nx in x.saturating_sub(1)..(x + 2).min(w) {
                         let j = ny * w + nx;
-                        if in_object[j] && steps[j] == u32::MAX {
-                            steps[j] = d;
+                        if in_object[j] && !seen[j] {
+                            seen[j] = true;
                             next.push(j);
                         }
                     }
