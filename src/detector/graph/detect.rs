@@ -389,10 +389,10 @@ fn touch(a: &super::GraphFiber, b: &super::GraphFiber) -> bool {
     let cell = reach.ceil().max(1.0) as usize;
     let mut cells: std::collections::HashMap<(usize, usize), Vec<[usize; 2]>> =
         std::collections::HashMap::new();
-    for &p in &b.centreline_px {
+    for p in unbroken(&b.centreline_px) {
         cells.entry((p[0] / cell, p[1] / cell)).or_default().push(p);
     }
-    a.centreline_px.iter().any(|p| {
+    unbroken(&a.centreline_px).any(|p| {
         let (cx, cy) = (p[0] / cell, p[1] / cell);
         (cx.saturating_sub(1)..=cx + 1).any(|x| {
             (cy.saturating_sub(1)..=cy + 1).any(|y| {
@@ -404,6 +404,24 @@ fn touch(a: &super::GraphFiber, b: &super::GraphFiber) -> bool {
             })
         })
     })
+}
+
+/// The pixels of `centreline` with its jumps filled in: a centreline steps straight across a
+/// junction cluster, and where two fibers cross in one, the crossing lies in the jump.
+fn unbroken(centreline: &[[usize; 2]]) -> impl Iterator<Item = [usize; 2]> + '_ {
+    let steps = centreline.windows(2).flat_map(|w| {
+        let (a, b) = (w[0], w[1]);
+        let (dx, dy) = (b[0] as f64 - a[0] as f64, b[1] as f64 - a[1] as f64);
+        let n = dx.abs().max(dy.abs()).ceil().max(1.0) as usize;
+        (1..=n).map(move |k| {
+            let t = k as f64 / n as f64;
+            [
+                (a[0] as f64 + t * dx).round() as usize,
+                (a[1] as f64 + t * dy).round() as usize,
+            ]
+        })
+    });
+    centreline.first().copied().into_iter().chain(steps)
 }
 
 /// Whether `strand`, `width` px wide (its median width), lies between lighter and darker
@@ -717,9 +735,14 @@ mod tests {
         let fiber = &d.fibers[0];
         assert!(!fiber.flags.contains(&FiberFlag::Entangled));
         assert!(spans_columns_40_to_260(fiber), "{:?}", fiber.endpoints_px);
-        // Without the line rule the fiber and the lines are one entangled object.
+        assert!(!fiber.flags.contains(&FiberFlag::TouchesBorder));
+        // Without the line rule the lines stay in the fiber's object: the strand rules still
+        // take the lines off (the rim as a closed strand, the line as too thin), but the
+        // object runs out of the frame along the line.
         let uncut = detect_graph(&image, &at(0.0, 0.0));
-        assert!(all_entangled(&uncut));
+        assert_eq!(uncut.fibers.len(), 1, "{:?}", uncut.fibers);
+        assert!(spans_columns_40_to_260(&uncut.fibers[0]));
+        assert!(uncut.fibers[0].flags.contains(&FiberFlag::TouchesBorder));
     }
 
     #[test]
@@ -1173,6 +1196,67 @@ mod tests {
         assert!(closed.fibers.is_empty(), "{:?}", closed.fibers);
         let open = detect_graph(&dark_lines_on_light(rim(15.0)), &config);
         assert_eq!(open.fibers.len(), 1, "{:?}", open.fibers);
+    }
+
+    /// A `side` x `side` image of two fibers 10 px wide crossing at its middle, from 20 px in
+    /// from one edge to 20 px in from the other, and a rim `2 half_rim` px wide of `radius`
+    /// round `centre`.
+    fn crossing_under_a_rim(
+        side: usize,
+        centre: [f64; 2],
+        radius: f64,
+        half_rim: f64,
+    ) -> GrayImage {
+        let (band, span) = (side / 2 - 5..side / 2 + 5, 20..side - 20);
+        dark_lines_on_light_sized(side, side, |x, y| {
+            let rim =
+                ((x as f64 - centre[0]).hypot(y as f64 - centre[1]) - radius).abs() <= half_rim;
+            let across = band.contains(&y) && span.contains(&x);
+            let down = band.contains(&x) && span.contains(&y);
+            rim || across || down
+        })
+    }
+
+    #[test]
+    fn a_ring_lying_on_two_crossing_fibers_leaves_the_two_fibers() {
+        // At 2 µm/px: two fibers 10 px wide crossing at the middle of a ring 8 px wide and
+        // 200 px across, which each crosses twice. The ring's arcs are paired through every
+        // crossing, so no walk from an end reaches them; they are a closed strand, not a
+        // reason to give up on the crossing.
+        let image = crossing_under_a_rim(360, [180.0, 180.0], 100.0, 4.0);
+        let d = detect_graph(&image, &at_two_micrometres(Default::default()));
+        assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
+        for fiber in &d.fibers {
+            assert_eq!(fiber.endpoints_px.len(), 2, "{fiber:?}");
+            let (a, b) = (fiber.endpoints_px[0], fiber.endpoints_px[1]);
+            let span = (a[0] - b[0]).abs().max((a[1] - b[1]).abs());
+            assert!(span > 315.0, "{:?}", fiber.endpoints_px);
+            assert!(
+                fiber.flags.contains(&FiberFlag::Crossing),
+                "{:?}",
+                fiber.flags
+            );
+        }
+    }
+
+    #[test]
+    fn fibers_crossing_on_a_small_rim_are_still_a_crossing() {
+        // At 4 µm/px: two fibers 10 px wide crossing where a droplet's rim 6 px wide and 50 px
+        // across lies on them, off centre. The rim's arcs are short enough to merge the
+        // junctions round it into one, so each fiber's centreline steps straight across the
+        // rim, and the two meet only inside those steps.
+        let image = crossing_under_a_rim(300, [160.0, 155.0], 25.0, 3.0);
+        let config = DetectorConfig {
+            meters_per_pixel: Some(4e-6),
+            ..at_two_micrometres(Default::default())
+        };
+        let d = detect_graph(&image, &config);
+        assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
+        assert!(
+            all_entangled(&d),
+            "{:?}",
+            d.fibers.iter().map(|f| &f.flags).collect::<Vec<_>>()
+        );
     }
 
     #[test]

@@ -31,6 +31,9 @@ pub struct Strand {
     /// Whether the strand's start and end stop at a junction (its end lies on another fiber)
     /// rather than at an end point.
     pub ends_at_junction: [bool; 2],
+    /// Whether the strand is closed: paired through every junction it meets, it comes back to
+    /// where it started and has no end.
+    pub closed: bool,
 }
 
 /// The verdict on one component.
@@ -39,8 +42,9 @@ pub struct Entanglement {
     pub reasons: Vec<EntangledReason>,
     /// Lower bound on the number of fibers: half the odd-degree nodes, at least one.
     pub fiber_estimate: usize,
-    /// The fibers, when the component is entangled and every strand could be paired up through
-    /// every junction; `None` otherwise.
+    /// The fibers (and the closed strands lying on them), when the component holds several
+    /// trails and the pairing through the junctions gives more than one strand; `None`
+    /// otherwise.
     pub strands: Option<Vec<Strand>>,
 }
 
@@ -268,8 +272,9 @@ pub(super) fn port_direction(
     (direction, width)
 }
 
-/// Pairs the strand ports at every junction by continuity and traces the fibers; `None` when
-/// the pairing leaves branches no fiber walks, or explains the component as one fiber.
+/// Pairs the strand ports at every junction by continuity and traces the fibers, open ones from
+/// their ends and then closed ones, so that every strand branch is walked once; `None` when the
+/// pairing explains the component as one fiber.
 fn resolve(
     graph: &SkeletonGraph,
     distance: &DistanceMap,
@@ -350,14 +355,12 @@ fn resolve(
         let _ = branch;
     }
     starts.sort_unstable();
-    for (_, start_node, _, (b0, at_start)) in starts {
-        if used[b0] {
-            continue;
-        }
+    // Walks from `start` through the pairings until a port pairs with nothing left to walk.
+    let walk_from = |(b0, at_start): Port, used: &mut [bool]| {
+        let start_node = port_node(graph, (b0, at_start));
         let mut walk = Vec::new();
         let (mut b, mut forward) = (b0, at_start);
-        let end_node;
-        loop {
+        let end_node = loop {
             used[b] = true;
             walk.push((b, !forward));
             let arrival: Port = (b, !forward);
@@ -366,24 +369,32 @@ fn resolve(
                     b = next;
                     forward = next_at_start;
                 }
-                _ => {
-                    end_node = port_node(graph, arrival);
-                    break;
-                }
+                _ => break port_node(graph, arrival),
             }
-        }
-        strands.push(Strand {
+        };
+        let at_junction = |node: usize| graph.nodes[node].kind == NodeKind::Junction;
+        Strand {
             start_node,
             end_node,
             walk,
-            ends_at_junction: [
-                graph.nodes[start_node].kind == NodeKind::Junction,
-                graph.nodes[end_node].kind == NodeKind::Junction,
-            ],
-        });
+            ends_at_junction: [at_junction(start_node), at_junction(end_node)],
+            // Leaving a junction and coming back to it is a ring lying on the others.
+            closed: at_junction(start_node) && clusters.of[start_node] == clusters.of[end_node],
+        }
+    };
+    for (_, _, _, port) in starts {
+        if !used[port.0] {
+            strands.push(walk_from(port, &mut used));
+        }
     }
-    let complete = (0..graph.branches.len()).all(|b| !strand[b] || used[b]);
-    (complete && strands.len() >= 2).then_some(strands)
+    // What is left is closed: strands paired through every junction they meet, with no end to
+    // start from (a meniscus line's loop, a fiber curled into a ring on the others).
+    for b in 0..graph.branches.len() {
+        if strand[b] && !used[b] {
+            strands.push(walk_from((b, true), &mut used));
+        }
+    }
+    (strands.len() >= 2).then_some(strands)
 }
 
 #[cfg(test)]

@@ -279,7 +279,7 @@ pub fn analyse_component(
                     st.walk.clone(),
                     false,
                 );
-                Trace::new(path.pixels, st.ends_at_junction, false, &distance)
+                Trace::new(path.pixels, st.ends_at_junction, st.closed, &distance)
             })
             .collect(),
         None => match geodesic::longest_geodesic(graph) {
