@@ -1182,6 +1182,25 @@ mod tests {
     }
 
     #[test]
+    fn a_hollow_fiber_with_a_lumen_as_light_as_the_background_is_one_fiber() {
+        // At 2 µm/px: a tube from x = 40 to x = 260, 12 px (24 µm) across, its walls 3 px
+        // (6 µm) thick round a lumen of background, closed by a solid cap 6 px long at the left
+        // and open at the right, so the lumen is no hole. Each wall alone is thinner than a
+        // line; the lumen's shade says nothing.
+        let image = dark_lines_on_light(|x, y| {
+            let tube = (94..106).contains(&y) && (40..260).contains(&x);
+            let lumen = (97..103).contains(&y) && (46..260).contains(&x);
+            tube && !lumen
+        });
+        let d = detect_graph(&image, &at_two_micrometres(Default::default()));
+        assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
+        let fiber = &d.fibers[0];
+        assert!(spans_columns_40_to_260(fiber), "{:?}", fiber.endpoints_px);
+        let width = fiber.measurements.as_ref().expect("graph").mean_width_px;
+        assert!(width > 10.0, "{width}");
+    }
+
+    #[test]
     fn a_closed_ring_is_not_reported_as_a_fiber() {
         // A droplet's rim, 8 px wide and 100 px across, at 2 µm/px: it has no end, so it is
         // not a fiber; the same ring opened by a gap is one.

@@ -14,6 +14,8 @@
 //! * Hollow fibers: before the paper's hole filling, the lumen between a hollow fiber's two dark
 //!   walls, lighter than Otsu's level but darker than the background, is filled
 //!   ([`lumen`](super::lumen)), so the fiber is one object and not two walls joined at a tip.
+//!   When the scale is known, so is a lumen of any shade between walls thinner than
+//!   10 µm: alone, such walls would be cut as lines.
 //! * Contrast: the background's level and noise are the median and the scaled median absolute
 //!   deviation of the image. When Otsu's level lies closer to the background than
 //!   `faint_separation_sigmas` noise deviations, or none of the objects Otsu finds spans the
@@ -40,7 +42,7 @@ use crate::detector::graph::glare::{block_centre_weights, remove_glare};
 use crate::detector::graph::holes::{fill_narrow_holes, widest_hole_px};
 use crate::detector::graph::hysteresis::grow;
 use crate::detector::graph::lines::{cut_joining_lines, cut_thin_lines};
-use crate::detector::graph::lumen::fill_lumens;
+use crate::detector::graph::lumen::{fill_lumens_between_walls, LumenSize};
 use crate::detector::graph::tight_mask::tighten;
 use crate::detector::segment::{background_corrected, Segmentation};
 use crate::detector::threshold::{
@@ -84,6 +86,11 @@ fn fibers_side(darker: u64, lighter: u64) -> Option<Polarity> {
 const MAX_LUMEN_UM: f64 = 40.0;
 /// The widest lumen without a known scale, px.
 const MAX_LUMEN_PX: f64 = 16.0;
+/// The thickest wall, µm, around a lumen of any shade: thinner than the masks of the thinnest
+/// fibers (16 µm thick, their masks a few micrometres narrower), so that two fibers lying side
+/// by side are not taken for the walls of one. Without a known scale, only lumens darker than
+/// the background are filled.
+const MAX_WALL_UM: f64 = 10.0;
 /// The shortest stretch of lumen filled, µm: a lumen runs along the fiber, while the blurred
 /// wedge between a fibril and the fiber it leaves is dark for a few pixels only (at 40 µm,
 /// fibril roots of the project's own set were filled and their tails kept).
@@ -199,14 +206,17 @@ pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegment
     let otsu_objects = (!close_to_background).then(|| {
         let mut fibers = otsu.fibers;
         let in_px = |um: f64, px: f64| micrometres_in_pixels(um, config.meters_per_pixel, px);
-        fill_lumens(
+        fill_lumens_between_walls(
             &mut fibers,
             input,
             noise.median,
             noise.sigma,
             otsu.polarity,
-            in_px(MAX_LUMEN_UM, MAX_LUMEN_PX).round() as usize,
-            in_px(MIN_LUMEN_LENGTH_UM, MIN_LUMEN_LENGTH_PX),
+            LumenSize {
+                max_gap: in_px(MAX_LUMEN_UM, MAX_LUMEN_PX).round() as usize,
+                min_length: in_px(MIN_LUMEN_LENGTH_UM, MIN_LUMEN_LENGTH_PX),
+                max_wall: in_px(MAX_WALL_UM, 0.0).floor() as usize,
+            },
         );
         fill_narrow_holes(&mut fibers, widest_hole_px(config.meters_per_pixel));
         cut_thin_lines(&mut fibers, params.line_width_px(config.meters_per_pixel));
