@@ -251,7 +251,7 @@ impl Cores {
         }
     }
 
-    /// Whether pixel `i` lies within `reach` of a core, along rows and columns.
+    /// Whether a core lies within `reach` of pixel `i` both across and down (a square window).
     fn near(&self, i: usize) -> bool {
         let (w, h) = (self.cores.width, self.cores.height);
         let (x, y) = (i % w, i / w);
