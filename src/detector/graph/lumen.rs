@@ -15,7 +15,7 @@
 //! are then all the threshold finds, each thinner than any fiber, and the line rules would cut
 //! them away. So a run of any shade is filled too where both its sides are that thin, away
 //! from anything thicker, and the channel it joins runs a long way along them
-//! ([`fill_lumens_between_walls`]).
+//! ([`fill_lumens`]).
 
 use crate::detector::graph::lines::open_with_disk;
 use crate::detector::runs::runs_in_row;
@@ -31,49 +31,6 @@ pub const LUMEN_SHARE: f32 = 0.9;
 /// on side by side, on the project's own set).
 pub const MIN_WALLED_ELONGATION: f64 = 6.5;
 
-/// Fills in `mask` the runs of background pixels along a row or a column that lie between two
-/// mask pixels, are at most `max_gap` pixels long, and of which at least [`LUMEN_SHARE`] lie
-/// [`LUMEN_SIGMAS`] noise deviations (`sigma`) beyond `background` on the fibers' side
-/// (`polarity`) in `image` (unit intensities), where they join into a channel whose bounding
-/// box has a diagonal of at least `min_length` pixels. A lumen runs along the fiber; the blurred
-/// wedge between a fibril and the fiber it leaves is dark too, but only a few pixels long.
-/// Runs are found in the mask as it was given, so the order of rows and columns does not
-/// matter. Returns the number of pixels filled.
-///
-/// ```
-/// use fiber_ends::detector::{GrayImage, Mask, Polarity};
-/// use fiber_ends::detector::graph::lumen::fill_lumens;
-/// // Two walls 2 px wide around a lumen 4 px wide, darker (150) than the background (200).
-/// let row = [200, 60, 60, 150, 150, 150, 150, 60, 60, 200u8];
-/// let image = GrayImage::from_u8(10, 1, row.to_vec()).unwrap();
-/// let mut mask = Mask::from_ascii(&[".##....##."]);
-/// let filled = fill_lumens(&mut mask, &image, 200.0 / 255.0, 2.0 / 255.0, Polarity::Dark, 8, 0.0);
-/// assert_eq!(filled, 4);
-/// assert_eq!(mask, Mask::from_ascii(&[".########."]));
-/// ```
-pub fn fill_lumens(
-    mask: &mut Mask,
-    image: &GrayImage,
-    background: f32,
-    sigma: f32,
-    polarity: Polarity,
-    max_gap: usize,
-    min_length: f64,
-) -> usize {
-    fill_lumens_between_walls(
-        mask,
-        image,
-        background,
-        sigma,
-        polarity,
-        LumenSize {
-            max_gap,
-            min_length,
-            max_wall: 0,
-        },
-    )
-}
-
 /// How wide and long a lumen is, and how thin the walls that hold a light one.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LumenSize {
@@ -86,28 +43,44 @@ pub struct LumenSize {
     pub max_wall: usize,
 }
 
-/// [`fill_lumens`], and also the runs of any shade whose two sides, along the run, are mask
-/// runs at most `size.max_wall` pixels long, and lie no nearer than that to a part of the mask
-/// thicker than a wall: walls that thin are a hollow fiber's seen edge-on, and a tube can carry
-/// as much light as the background or more (it focuses it), where the lumen test by shade sees
-/// plain background. A channel that such runs join must be [`MIN_WALLED_ELONGATION`] times as
-/// long as it is wide.
+/// Fills in `mask` the runs of background pixels along a row or a column that lie between two
+/// mask pixels, are at most `size.max_gap` pixels long, and of which at least [`LUMEN_SHARE`]
+/// lie [`LUMEN_SIGMAS`] noise deviations (`sigma`) beyond `background` on the fibers' side
+/// (`polarity`) in `image` (unit intensities), where they join into a channel whose bounding
+/// box has a diagonal of at least `size.min_length` pixels. A lumen runs along the fiber; the
+/// blurred wedge between a fibril and the fiber it leaves is dark too, but only a few pixels
+/// long. Runs are found in the mask as it was given, so the order of rows and columns does not
+/// matter. Returns the number of pixels filled.
+///
+/// With `size.max_wall` above 0, runs of any shade are filled too where their two sides, along
+/// the run, are mask runs at most `size.max_wall` pixels long, lying no nearer than that to a
+/// part of the mask thicker than a wall: walls that thin are a hollow fiber's seen edge-on, and
+/// a tube can carry as much light as the background or more (it focuses it), where the lumen
+/// test by shade sees plain background. A channel that such runs join must be
+/// [`MIN_WALLED_ELONGATION`] times as long as it is wide.
 ///
 /// ```
 /// use fiber_ends::detector::{GrayImage, Mask, Polarity};
-/// use fiber_ends::detector::graph::lumen::{fill_lumens_between_walls, LumenSize};
-/// // A tube 30 px long: walls 2 px wide around a lumen 4 px wide as light as the background.
+/// use fiber_ends::detector::graph::lumen::{fill_lumens, LumenSize};
+/// // Two walls 2 px wide around a lumen 4 px wide, darker (150) than the background (200).
+/// let row = [200, 60, 60, 150, 150, 150, 150, 60, 60, 200u8];
+/// let image = GrayImage::from_u8(10, 1, row.to_vec()).unwrap();
+/// let mut mask = Mask::from_ascii(&[".##....##."]);
+/// let size = LumenSize { max_gap: 8, min_length: 0.0, max_wall: 0 };
+/// let filled = fill_lumens(&mut mask, &image, 200.0 / 255.0, 2.0 / 255.0, Polarity::Dark, size);
+/// assert_eq!(filled, 4);
+/// assert_eq!(mask, Mask::from_ascii(&[".########."]));
+///
+/// // A tube 30 px long whose lumen is as light as the background: only thin walls hold it.
 /// let row = [200, 60, 60, 200, 201, 199, 200, 60, 60, 200u8];
 /// let image = GrayImage::from_u8(10, 30, row.repeat(30)).unwrap();
 /// let mut mask = Mask::from_ascii(&[".##....##."; 30]);
 /// let size = LumenSize { max_gap: 8, min_length: 20.0, max_wall: 2 };
-/// let filled = fill_lumens_between_walls(
-///     &mut mask, &image, 200.0 / 255.0, 2.0 / 255.0, Polarity::Dark, size,
-/// );
+/// let filled = fill_lumens(&mut mask, &image, 200.0 / 255.0, 2.0 / 255.0, Polarity::Dark, size);
 /// assert_eq!(filled, 4 * 30);
 /// assert_eq!(mask, Mask::from_ascii(&[".########."; 30]));
 /// ```
-pub fn fill_lumens_between_walls(
+pub fn fill_lumens(
     mask: &mut Mask,
     image: &GrayImage,
     background: f32,
@@ -124,31 +97,22 @@ pub fn fill_lumens_between_walls(
     if image.width() != w || image.height() != h || max_gap == 0 {
         return 0;
     }
-    // How many mask pixels run from `start` on by `step` (at most `available` of them, the
-    // image's edge), counted up to one past `max_wall`.
-    let run_length = |start: usize, step: usize, forward: bool, available: usize| {
-        let mut n = 0;
-        let mut i = start;
-        while n < available && n <= max_wall && mask.data[i] {
-            n += 1;
-            i = if forward {
-                i + step
-            } else {
-                i.wrapping_sub(step)
-            };
-        }
-        n
-    };
     let thin = |length: usize| max_wall > 0 && length <= max_wall;
+    // How many mask pixels of column `x` run on over `rows`, counted up to one past `max_wall`.
+    let column_run = |x: usize, rows: &mut dyn Iterator<Item = usize>| {
+        rows.take(max_wall + 1)
+            .take_while(|&gy| mask.data[gy * w + x])
+            .count()
+    };
     let limit = LUMEN_SIGMAS * sigma.max(1e-6);
     // An f32 holds every u8 and u16 sample's unit value exactly as rounded from the f64.
     let is_dark = |i: usize| polarity.towards_fibers(image.unit(i) as f32, background) >= limit;
     let dark_enough = |count: usize, len: usize| count as f32 >= LUMEN_SHARE * len as f32;
     let mut fill = vec![false; w * h];
     let mut marked = Vec::new();
-    // Gaps between thin walls, of any shade, as (first wall pixel, gap pixels, other wall
-    // pixel): filled below where neither wall lies near a core.
-    let mut between_walls: Vec<(usize, Vec<usize>, usize)> = Vec::new();
+    // Gaps between thin walls, of any shade, as (first wall pixel, other wall pixel, step from
+    // one to the other): filled below where neither wall lies near a core.
+    let mut between_walls: Vec<(usize, usize, usize)> = Vec::new();
     // The mask's rows as runs: only the gaps between runs and the mask pixels are visited.
     // `last_in_column[x]` is the last row with a mask pixel in column x so far.
     let mut last_in_column: Vec<Option<usize>> = vec![None; w];
@@ -167,7 +131,7 @@ pub fn fill_lumens_between_walls(
                         fill[span.clone()].fill(true);
                         marked.extend(span);
                     } else if thin(gap_start - previous_start) && thin(run_end - run_start) {
-                        between_walls.push((span.start - 1, span.clone().collect(), span.end));
+                        between_walls.push((span.start - 1, span.end, 1));
                     }
                 }
             }
@@ -181,16 +145,15 @@ pub fn fill_lumens_between_walls(
                     let len = y - above - 1;
                     if (1..=max_gap).contains(&len) {
                         let count = (above + 1..y).filter(|&gy| is_dark(gy * w + x)).count();
-                        let gap = (above + 1..y).map(|gy| gy * w + x);
                         if dark_enough(count, len) {
-                            for i in gap {
-                                fill[i] = true;
-                                marked.push(i);
+                            for gy in above + 1..y {
+                                fill[gy * w + x] = true;
+                                marked.push(gy * w + x);
                             }
-                        } else if thin(run_length(above * w + x, w, false, above + 1))
-                            && thin(run_length(y * w + x, w, true, h - y))
+                        } else if thin(column_run(x, &mut (0..=above).rev()))
+                            && thin(column_run(x, &mut (y..h)))
                         {
-                            between_walls.push((above * w + x, gap.collect(), y * w + x));
+                            between_walls.push((above * w + x, y * w + x, w));
                         }
                     }
                 }
@@ -203,9 +166,9 @@ pub fn fill_lumens_between_walls(
     let mut by_walls = vec![false; if between_walls.is_empty() { 0 } else { w * h }];
     if !between_walls.is_empty() {
         let cores = Cores::of(mask, max_wall);
-        for (wall, gap, other_wall) in between_walls {
+        for (wall, other_wall, step) in between_walls {
             if !cores.near(wall) && !cores.near(other_wall) {
-                for i in gap {
+                for i in (wall + step..other_wall).step_by(step) {
                     if !fill[i] {
                         fill[i] = true;
                         by_walls[i] = true;
@@ -304,7 +267,7 @@ fn channels(fill: &mut [bool], marked: &[usize], w: usize, h: usize) -> Vec<Chan
 mod tests {
     use super::*;
 
-    /// [`fill_lumens`] with the test images' noise deviation, 2 grey levels.
+    /// [`fill_lumens`] with the test images' noise deviation, 2 grey levels, and no wall rule.
     fn fill(
         mask: &mut Mask,
         image: &GrayImage,
@@ -314,15 +277,12 @@ mod tests {
         min_length: f64,
     ) -> usize {
         let background = f32::from(background) / 255.0;
-        fill_lumens(
-            mask,
-            image,
-            background,
-            2.0 / 255.0,
-            polarity,
+        let size = LumenSize {
             max_gap,
             min_length,
-        )
+            max_wall: 0,
+        };
+        fill_lumens(mask, image, background, 2.0 / 255.0, polarity, size)
     }
 
     #[test]
@@ -402,7 +362,7 @@ mod tests {
         assert_eq!(n, 2);
     }
 
-    /// An image of `mask`'s pixels at 60 on 200, and [`fill_lumens_between_walls`] on it with
+    /// An image of `mask`'s pixels at 60 on 200, and [`fill_lumens`] on it with
     /// walls up to 3 px and channels from 10 px, gaps up to 12 px.
     fn fill_walled(mask: &mut Mask) -> usize {
         let pixels = mask
@@ -416,7 +376,7 @@ mod tests {
             min_length: 10.0,
             max_wall: 3,
         };
-        fill_lumens_between_walls(
+        fill_lumens(
             mask,
             &image,
             200.0 / 255.0,

@@ -42,7 +42,7 @@ use crate::detector::graph::glare::{block_centre_weights, remove_glare};
 use crate::detector::graph::holes::{fill_narrow_holes, widest_hole_px};
 use crate::detector::graph::hysteresis::grow;
 use crate::detector::graph::lines::{cut_joining_lines, cut_thin_lines};
-use crate::detector::graph::lumen::{fill_lumens_between_walls, LumenSize};
+use crate::detector::graph::lumen::{fill_lumens, LumenSize};
 use crate::detector::graph::tight_mask::tighten;
 use crate::detector::segment::{background_corrected, Segmentation};
 use crate::detector::threshold::{
@@ -206,7 +206,7 @@ pub fn segment_graph(image: &GrayImage, config: &DetectorConfig) -> GraphSegment
     let otsu_objects = (!close_to_background).then(|| {
         let mut fibers = otsu.fibers;
         let in_px = |um: f64, px: f64| micrometres_in_pixels(um, config.meters_per_pixel, px);
-        fill_lumens_between_walls(
+        fill_lumens(
             &mut fibers,
             input,
             noise.median,
