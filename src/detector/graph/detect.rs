@@ -139,6 +139,7 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
             &params,
         );
         let joining_line_width_px = config.graph.joining_line_width_px(config.meters_per_pixel);
+        let max_turn_cos = config.graph.crossing_max_turn_deg.to_radians().cos();
         // Each strand with its median width, which the line rules below all judge.
         let (sized, dropped): (Vec<_>, Vec<_>) = found
             .into_iter()
@@ -172,7 +173,14 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
                     .filter(|&j| touching[i][j])
                     .map(|j| (&sized[j], widths[j]))
                     .collect();
+                let others: Vec<&super::GraphFiber> = sized
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(j, f)| (j != i).then_some(f))
+                    .chain(&dropped)
+                    .collect();
                 is_line_on_fibers(&sized[i], widths[i], &touched, joining_line_width_px)
+                    || is_tipless_line(&sized[i], widths[i], &touched, &others, max_turn_cos)
             })
             .collect();
         let mut kept = Vec::with_capacity(sized.len());
@@ -342,7 +350,8 @@ pub const ARC_ON_FIBER_WIDTH_SHARE: f64 = 0.5;
 ///   ends: it runs on out of the frame or closes on itself (closed rings are no fibers anyway),
 ///   and where it crosses a fiber the crossing pairs its arms through the fiber. A fiber cut by
 ///   the border at both ends would offer no end to grasp either; one that comes in from the
-///   border and rests on another keeps its end there, and the two stay a tangle;
+///   border and rests on another keeps its end there, and the two stay a tangle, unless it is
+///   under half as wide as the one it rests on ([`is_tipless_line`]);
 /// - it is narrower than `joining_line_width_px` and than [`LINE_ON_FIBER_WIDTH_SHARE`] of
 ///   every one: what the line cutting left of a rim where it crosses a fiber;
 /// - both its ends lie on one of them, and it is narrower than [`ARC_ON_FIBER_WIDTH_SHARE`] of
@@ -372,12 +381,110 @@ fn is_line_on_fibers(
     endless || thin_line || arc
 }
 
+/// Fiber widths of its own, plus two pixels, across which a strand's end may face the end of
+/// another strand that carries it on: the gap the line cutting leaves where a line meets another.
+pub const LINE_GAP_WIDTHS: f64 = 5.0;
+
+/// How far, in widths of the fiber held on, from either end of that fiber a strand's end must
+/// lie on it to be held: a strand that ends at the end of a wider piece is the next piece of the
+/// same fiber, whose width changed where the two pieces meet.
+pub const HOLD_CLEAR_OF_ENDS_WIDTHS: f64 = 4.0;
+
+/// Fiber widths of centreline over which the direction of a strand's end is fitted, at least
+/// [`MIN_END_FIT_PX`].
+const END_FIT_WIDTHS: f64 = 3.0;
+
+/// Shortest centreline stretch the direction of a strand's end is fitted over: a line a few
+/// pixels wide is too thin to give a direction over three widths.
+const MIN_END_FIT_PX: f64 = 10.0;
+
+/// Whether `strand`, `width` px wide (its median width), is a line with no tip of its own that
+/// rests on a fiber: at least one end lies on the body of a strand it touches that is over twice
+/// as wide ([`ARC_ON_FIBER_WIDTH_SHARE`], [`HOLD_CLEAR_OF_ENDS_WIDTHS`]), and each end is held so,
+/// lies on the image border, or faces the end of another of the component's strands, `others`
+/// (kept or dropped), within [`LINE_GAP_WIDTHS`] and running on in its direction (turning by
+/// less than the angle whose cosine is `max_turn_cos`, as through a junction). A meniscus line
+/// or a droplet's rim, cut into pieces where it meets fibers and other lines, leaves such
+/// pieces: they run from a fiber to the border, to a fiber, or to the next piece of the line.
+/// A fiber ends somewhere in its tip, and one whose only ends rest on wider fibers or leave the
+/// frame offers no end to grasp; its strand stays beside the fibers as an obstacle to their
+/// grasps.
+fn is_tipless_line(
+    strand: &super::GraphFiber,
+    width: f64,
+    touched: &[(&super::GraphFiber, f64)],
+    others: &[&super::GraphFiber],
+    max_turn_cos: f64,
+) -> bool {
+    let held = |k: usize| {
+        touched.iter().any(|&(other, other_width)| {
+            width < ARC_ON_FIBER_WIDTH_SHARE * other_width
+                && lies_on_body(strand.skeleton_ends_px[k], width, other, other_width)
+        })
+    };
+    let fit_length = (END_FIT_WIDTHS * width).max(MIN_END_FIT_PX);
+    let carried_on = |k: usize| {
+        let Some(out) = outward_at(strand, k, fit_length) else {
+            return false;
+        };
+        let reach = LINE_GAP_WIDTHS * width + 2.0;
+        let end = strand.skeleton_ends_px[k];
+        others.iter().any(|other| {
+            (0..2).any(|ko| {
+                let next = other.skeleton_ends_px[ko];
+                let gap = (next[0] as f64 - end[0] as f64).hypot(next[1] as f64 - end[1] as f64);
+                gap <= reach
+                    && outward_at(other, ko, fit_length).is_some_and(|theirs| {
+                        -(out[0] * theirs[0] + out[1] * theirs[1]) >= max_turn_cos
+                    })
+            })
+        })
+    };
+    (held(0) || held(1)) && (0..2).all(|k| strand.border_ends[k] || held(k) || carried_on(k))
+}
+
+/// Whether the centreline pixel `end` of a strand `width` px wide lies on the body of `fiber`,
+/// `fiber_width` px wide: as [`lies_on`], on its centreline but the
+/// [`HOLD_CLEAR_OF_ENDS_WIDTHS`] widths at either end.
+fn lies_on_body(end: [usize; 2], width: f64, fiber: &super::GraphFiber, fiber_width: f64) -> bool {
+    let clear = (HOLD_CLEAR_OF_ENDS_WIDTHS * fiber_width) as usize;
+    let centreline = &fiber.centreline_px;
+    centreline.len() > 2 * clear
+        && lies_within_reach(
+            end,
+            width,
+            fiber,
+            &centreline[clear..centreline.len() - clear],
+        )
+}
+
+/// The outward direction of `strand`'s centreline at end `k` (0: its first pixel), fitted over
+/// `fit_length` pixels of arc ([`end_tangent`](super::tip::end_tangent)).
+fn outward_at(strand: &super::GraphFiber, k: usize, fit_length: f64) -> Option<[f64; 2]> {
+    if k == 0 {
+        super::tip::end_tangent(&strand.centreline_px, fit_length)
+    } else {
+        let reversed: Vec<[usize; 2]> = strand.centreline_px.iter().rev().copied().collect();
+        super::tip::end_tangent(&reversed, fit_length)
+    }
+}
+
 /// Whether the centreline pixel `end` of a strand `width` px wide lies on `fiber`: within half
 /// their widths and a pixel of its centreline, as [`touch`] has it.
 fn lies_on(end: [usize; 2], width: f64, fiber: &super::GraphFiber) -> bool {
+    lies_within_reach(end, width, fiber, &fiber.centreline_px)
+}
+
+/// Whether `end`, of a strand `width` px wide, comes within half its and `fiber`'s widths and a
+/// pixel of one of `stretch`, pixels of `fiber`'s centreline.
+fn lies_within_reach(
+    end: [usize; 2],
+    width: f64,
+    fiber: &super::GraphFiber,
+    stretch: &[[usize; 2]],
+) -> bool {
     let reach = 0.5 * (width + fiber.measurements.mean_width_px) + 1.0;
-    fiber
-        .centreline_px
+    stretch
         .iter()
         .any(|p| (p[0] as f64 - end[0] as f64).hypot(p[1] as f64 - end[1] as f64) <= reach)
 }
@@ -832,14 +939,16 @@ mod tests {
 
     #[test]
     fn a_meniscus_line_as_wide_as_a_thin_fiber_does_not_tangle_the_fibers_it_joins() {
-        // At 2 µm/px: fibers 14 px wide (28 µm) along rows 23..37 and 163..177, joined at
-        // 76 degrees by a line 5 px wide (10 µm) that comes from the top edge, crosses the
-        // first and ends on the second: wider than the 7 µm line width, under the 12 µm
-        // joining width. (A line from border to border is no fiber by its ends alone.)
+        // At 2 µm/px: fibers 8 px wide (16 µm, the thinnest) along rows 26..34 and 166..174,
+        // joined at 76 degrees by a line 6 px across (11.6 µm thick) that comes from the top
+        // edge, crosses the first and ends on the second: wider than the 7 µm line width, under
+        // the 12 µm joining width, and over half as wide as the fibers. (A line from border to
+        // border is no fiber by its ends alone, nor is one from the border ending on a fiber
+        // over twice its width.)
         let image = dark_lines_on_light(|x, y| {
             let fibers =
-                ((23..37).contains(&y) || (163..177).contains(&y)) && (40..260).contains(&x);
-            let line = (100 + y / 4..105 + y / 4).contains(&x) && y < 170;
+                ((26..34).contains(&y) || (166..174).contains(&y)) && (40..260).contains(&x);
+            let line = (100 + y / 4..106 + y / 4).contains(&x) && y < 170;
             fibers || line
         });
         let at = |joining_line_width_um| {
@@ -857,7 +966,7 @@ mod tests {
         };
         let d = detect_graph(&image, &at(12.0));
         assert!(clean(&d), "{:?}", d.fibers);
-        // Without the rule the line between them, 252 µm long, is a fiber crossing both.
+        // Without the rule the line between them, 272 µm long, is a fiber crossing both.
         assert!(!clean(&detect_graph(&image, &at(0.0))));
     }
 
@@ -945,6 +1054,60 @@ mod tests {
         let d = detect_graph(&scene(14, 5), &config);
         assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
         assert!(all_entangled(&d));
+    }
+
+    #[test]
+    fn a_line_from_the_border_ending_on_a_much_wider_fiber_is_no_fiber() {
+        // At 2 µm/px: a fiber 20 px wide (40 µm) along row 200 from x = 40 to x = 260, and a
+        // line `line_width` px wide coming down from row `top` to end on the fiber's middle.
+        // 7 px (14 µm) is wider than a joining line, so only its ends give it away.
+        let scene = |line_width: usize, top: usize| {
+            dark_lines_on_light_sized(300, 400, move |x, y| {
+                let fiber = (190..210).contains(&y) && (40..260).contains(&x);
+                let line = (150..150 + line_width).contains(&x) && (top..200).contains(&y);
+                fiber || line
+            })
+        };
+        let config = at_two_micrometres(Default::default());
+        // From the border: no end of its own in the frame. One fiber, no tangle.
+        let d = detect_graph(&scene(7, 0), &config);
+        assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
+        assert!(spans_columns_40_to_260(&d.fibers[0]));
+        assert!(!d.fibers[0].flags.contains(&FiberFlag::Entangled));
+        // With a tip of its own in the frame it may be a thin fiber resting on the wide one.
+        let d = detect_graph(&scene(7, 40), &config);
+        assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
+        assert!(all_entangled(&d));
+        // Over half as wide as the fiber it rests on, it may be a fiber cut by the border.
+        let d = detect_graph(&scene(12, 0), &config);
+        assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
+        assert!(all_entangled(&d));
+    }
+
+    #[test]
+    fn a_broken_rim_across_a_much_wider_fiber_is_no_fiber() {
+        // At 2 µm/px: a fiber 20 px wide along row 200 from x = 10 to x = 290, crossed twice by a
+        // droplet's rim 7 px wide (14 µm) and 120 px across, centred 40 px above the fiber's
+        // axis, with a gap `gap` px wide at its top. Each piece of the upper arc runs from the
+        // fiber to the gap, where the other piece carries it on.
+        let scene = |gap: f64| {
+            dark_lines_on_light_sized(300, 300, move |x, y| {
+                let (x, y) = (x as f64, y as f64);
+                let fiber = (y - 200.0).abs() < 10.0 && (10.0..290.0).contains(&x);
+                let r = (x - 150.0).hypot(y - 160.0);
+                let in_gap = (x - 150.0).abs() < gap / 2.0 && y < 130.0;
+                fiber || ((r - 60.0).abs() < 3.5 && !in_gap)
+            })
+        };
+        let config = at_two_micrometres(Default::default());
+        let d = detect_graph(&scene(16.0), &config);
+        assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
+        assert!(
+            spans_columns(&d.fibers[0], 10, 290),
+            "{:?}",
+            d.fibers[0].endpoints_px
+        );
+        assert!(!d.fibers[0].flags.contains(&FiberFlag::Entangled));
     }
 
     #[test]
