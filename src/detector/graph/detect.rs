@@ -402,8 +402,9 @@ const MIN_END_FIT_PX: f64 = 10.0;
 /// rests on a fiber: at least one end lies on the body of a strand it touches that is over twice
 /// as wide ([`ARC_ON_FIBER_WIDTH_SHARE`], [`HOLD_CLEAR_OF_ENDS_WIDTHS`]), and each end is held so,
 /// lies on the image border, or faces the end of another of the component's strands, `others`
-/// (kept or dropped), within [`LINE_GAP_WIDTHS`] and running on in its direction (turning by
-/// less than the angle whose cosine is `max_turn_cos`, as through a junction). A meniscus line
+/// (kept or dropped), as wide within a factor of two, within [`LINE_GAP_WIDTHS`] and running on
+/// in its direction (turning by less than the angle whose cosine is `max_turn_cos`, as through a
+/// junction). A meniscus line
 /// or a droplet's rim, cut into pieces where it meets fibers and other lines, leaves such
 /// pieces: they run from a fiber to the border, to a fiber, or to the next piece of the line.
 /// A fiber ends somewhere in its tip, and one whose only ends rest on wider fibers or leave the
@@ -430,14 +431,19 @@ fn is_tipless_line(
         let reach = LINE_GAP_WIDTHS * width + 2.0;
         let end = strand.skeleton_ends_px[k];
         others.iter().any(|other| {
-            (0..2).any(|ko| {
-                let next = other.skeleton_ends_px[ko];
-                let gap = (next[0] as f64 - end[0] as f64).hypot(next[1] as f64 - end[1] as f64);
-                gap <= reach
-                    && outward_at(other, ko, fit_length).is_some_and(|theirs| {
-                        -(out[0] * theirs[0] + out[1] * theirs[1]) >= max_turn_cos
-                    })
-            })
+            let other_width = other.measurements.median_width_px();
+            let alike = width < other_width / ARC_ON_FIBER_WIDTH_SHARE
+                && other_width < width / ARC_ON_FIBER_WIDTH_SHARE;
+            alike
+                && (0..2).any(|ko| {
+                    let next = other.skeleton_ends_px[ko];
+                    let gap =
+                        (next[0] as f64 - end[0] as f64).hypot(next[1] as f64 - end[1] as f64);
+                    gap <= reach
+                        && outward_at(other, ko, fit_length).is_some_and(|theirs| {
+                            -(out[0] * theirs[0] + out[1] * theirs[1]) >= max_turn_cos
+                        })
+                })
         })
     };
     (held(0) || held(1)) && (0..2).all(|k| strand.border_ends[k] || held(k) || carried_on(k))
@@ -464,7 +470,15 @@ fn outward_at(strand: &super::GraphFiber, k: usize, fit_length: f64) -> Option<[
     if k == 0 {
         super::tip::end_tangent(&strand.centreline_px, fit_length)
     } else {
-        let reversed: Vec<[usize; 2]> = strand.centreline_px.iter().rev().copied().collect();
+        // The fit reads at most twice `fit_length` of arc, and every step is a pixel or more.
+        let stretch = (2.0 * fit_length).ceil() as usize + 2;
+        let reversed: Vec<[usize; 2]> = strand
+            .centreline_px
+            .iter()
+            .rev()
+            .take(stretch)
+            .copied()
+            .collect();
         super::tip::end_tangent(&reversed, fit_length)
     }
 }
