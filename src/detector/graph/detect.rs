@@ -158,7 +158,7 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
                     )
             });
         let (sized, widths): (Vec<_>, Vec<f64>) = sized.into_iter().unzip();
-        let mut dropped: Vec<_> = dropped.into_iter().map(|(f, _)| f).collect();
+        let (mut dropped, dropped_widths): (Vec<_>, Vec<f64>) = dropped.into_iter().unzip();
         // Which strands cross or touch which, for the line rules and the tangle alike.
         let touching: Vec<Vec<bool>> = (0..sized.len())
             .map(|i| {
@@ -173,11 +173,12 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
                     .filter(|&j| touching[i][j])
                     .map(|j| (&sized[j], widths[j]))
                     .collect();
-                let others: Vec<&super::GraphFiber> = sized
+                let others: Vec<(&super::GraphFiber, f64)> = sized
                     .iter()
+                    .zip(widths.iter().copied())
                     .enumerate()
-                    .filter_map(|(j, f)| (j != i).then_some(f))
-                    .chain(&dropped)
+                    .filter_map(|(j, other)| (j != i).then_some(other))
+                    .chain(dropped.iter().zip(dropped_widths.iter().copied()))
                     .collect();
                 is_line_on_fibers(&sized[i], widths[i], &touched, joining_line_width_px)
                     || is_tipless_line(&sized[i], widths[i], &touched, &others, max_turn_cos)
@@ -402,7 +403,7 @@ const MIN_END_FIT_PX: f64 = 10.0;
 /// rests on a fiber: at least one end lies on the body of a strand it touches that is over twice
 /// as wide ([`ARC_ON_FIBER_WIDTH_SHARE`], [`HOLD_CLEAR_OF_ENDS_WIDTHS`]), and each end is held so,
 /// lies on the image border, or faces the end of another of the component's strands, `others`
-/// (kept or dropped), as wide within a factor of two, within [`LINE_GAP_WIDTHS`] and running on
+/// (kept or dropped, each with its median width), as wide within a factor of two, within [`LINE_GAP_WIDTHS`] and running on
 /// in its direction (turning by less than the angle whose cosine is `max_turn_cos`, as through a
 /// junction). A meniscus line
 /// or a droplet's rim, cut into pieces where it meets fibers and other lines, leaves such
@@ -414,7 +415,7 @@ fn is_tipless_line(
     strand: &super::GraphFiber,
     width: f64,
     touched: &[(&super::GraphFiber, f64)],
-    others: &[&super::GraphFiber],
+    others: &[(&super::GraphFiber, f64)],
     max_turn_cos: f64,
 ) -> bool {
     let held = |k: usize| {
@@ -430,8 +431,7 @@ fn is_tipless_line(
         };
         let reach = LINE_GAP_WIDTHS * width + 2.0;
         let end = strand.skeleton_ends_px[k];
-        others.iter().any(|other| {
-            let other_width = other.measurements.median_width_px();
+        others.iter().any(|&(other, other_width)| {
             let alike = width < other_width / ARC_ON_FIBER_WIDTH_SHARE
                 && other_width < width / ARC_ON_FIBER_WIDTH_SHARE;
             alike
