@@ -338,9 +338,19 @@ pub const ENDLESS_LINE_WIDTH_SHARE: f64 = 0.75;
 /// thinnest, wider than that.
 pub const LINE_ON_FIBER_WIDTH_SHARE: f64 = 0.3;
 
-/// Share of a fiber's width under which a strand with both ends on that fiber is an arc of a
-/// rim lying across it.
-pub const ARC_ON_FIBER_WIDTH_SHARE: f64 = 0.5;
+/// Share of a fiber's width up to which a strand with both ends on that fiber is an arc of a
+/// rim lying across it: the droplets' rims that close through fibers in the independent
+/// generator's wet images are 0.5 to 1.0 of the fiber's width.
+pub const ARC_ON_FIBER_WIDTH_SHARE: f64 = 1.0;
+
+/// Share of a fiber's width under which a strand whose end lies on that fiber's body holds
+/// there (`is_tipless_line`): a fiber that comes in from the border and rests its tip on one
+/// under twice as wide stays a tangle (at 0.7, such a fiber of 0.53 was lost).
+pub const HELD_ON_FIBER_WIDTH_SHARE: f64 = 0.5;
+
+/// How many times wider or narrower than a strand another may be and still carry it on across
+/// a gap (`is_tipless_line`): the pieces of one line are about as wide.
+pub const CARRIED_ON_WIDTH_RATIO: f64 = 2.0;
 
 /// Whether `strand`, `width` px wide (its median width), one of the strands of a resolved
 /// crossing, is a line (the edge of a water film or a droplet) rather than a fiber, by the
@@ -355,9 +365,10 @@ pub const ARC_ON_FIBER_WIDTH_SHARE: f64 = 0.5;
 ///   under half as wide as the one it rests on ([`is_tipless_line`]);
 /// - it is narrower than `joining_line_width_px` and than [`LINE_ON_FIBER_WIDTH_SHARE`] of
 ///   every one: what the line cutting left of a rim where it crosses a fiber;
-/// - both its ends lie on one of them, and it is narrower than [`ARC_ON_FIBER_WIDTH_SHARE`] of
-///   that one: a droplet's rim that crosses a fiber twice. A thin fiber would have to bend
-///   back to rest both tips on the same fiber.
+/// - both its ends lie on one of them, and it is no wider than [`ARC_ON_FIBER_WIDTH_SHARE`] of
+///   that one: a droplet's rim that crosses a fiber twice, closing through it. A fiber would
+///   have to bend back to rest both tips on the same fiber, and one wider than that fiber
+///   stays a tangle.
 fn is_line_on_fibers(
     strand: &super::GraphFiber,
     width: f64,
@@ -373,7 +384,7 @@ fn is_line_on_fibers(
         && narrower_than_all(ENDLESS_LINE_WIDTH_SHARE);
     let thin_line = width < joining_line_width_px && narrower_than_all(LINE_ON_FIBER_WIDTH_SHARE);
     let arc = touched.iter().any(|&(other, other_width)| {
-        width < ARC_ON_FIBER_WIDTH_SHARE * other_width
+        width <= ARC_ON_FIBER_WIDTH_SHARE * other_width
             && strand
                 .skeleton_ends_px
                 .iter()
@@ -401,9 +412,10 @@ const MIN_END_FIT_PX: f64 = 10.0;
 
 /// Whether `strand`, `width` px wide (its median width), is a line with no tip of its own that
 /// rests on a fiber: at least one end lies on the body of a strand it touches that is over twice
-/// as wide ([`ARC_ON_FIBER_WIDTH_SHARE`], [`HOLD_CLEAR_OF_ENDS_WIDTHS`]), and each end is held so,
+/// as wide ([`HELD_ON_FIBER_WIDTH_SHARE`], [`HOLD_CLEAR_OF_ENDS_WIDTHS`]), and each end is held so,
 /// lies on the image border, or faces the end of another of the component's strands, `others`
-/// (kept or dropped, each with its median width), as wide within a factor of two, within [`LINE_GAP_WIDTHS`] and running on
+/// (kept or dropped, each with its median width), as wide within [`CARRIED_ON_WIDTH_RATIO`],
+/// within [`LINE_GAP_WIDTHS`] and running on
 /// in its direction (turning by less than the angle whose cosine is `max_turn_cos`, as through a
 /// junction). A meniscus line
 /// or a droplet's rim, cut into pieces where it meets fibers and other lines, leaves such
@@ -420,7 +432,7 @@ fn is_tipless_line(
 ) -> bool {
     let held = |k: usize| {
         touched.iter().any(|&(other, other_width)| {
-            width < ARC_ON_FIBER_WIDTH_SHARE * other_width
+            width < HELD_ON_FIBER_WIDTH_SHARE * other_width
                 && lies_on_body(strand.skeleton_ends_px[k], width, other, other_width)
         })
     };
@@ -432,8 +444,8 @@ fn is_tipless_line(
         let reach = LINE_GAP_WIDTHS * width + 2.0;
         let end = strand.skeleton_ends_px[k];
         others.iter().any(|&(other, other_width)| {
-            let alike = width < other_width / ARC_ON_FIBER_WIDTH_SHARE
-                && other_width < width / ARC_ON_FIBER_WIDTH_SHARE;
+            let alike = width < CARRIED_ON_WIDTH_RATIO * other_width
+                && other_width < CARRIED_ON_WIDTH_RATIO * width;
             alike
                 && (0..2).any(|ko| {
                     let next = other.skeleton_ends_px[ko];
@@ -1125,27 +1137,32 @@ mod tests {
     }
 
     #[test]
-    fn a_rim_arc_with_both_ends_on_a_much_wider_fiber_is_no_fiber() {
+    fn a_rim_arc_with_both_ends_on_a_fiber_no_narrower_is_no_fiber() {
         // At 2 µm/px: a fiber `fiber_width` px wide along row 150 from x = 30 to x = 270,
-        // crossed twice by a droplet's rim 7 px wide (14 µm, wider than any line the mask's
-        // line cutting takes) and 120 px across, centred 30 px below the fiber's axis. The
-        // crossings pair the fiber through and leave the rim's larger arc, ends on the fiber.
-        let scene = |fiber_width: f64| {
+        // crossed twice by a droplet's rim `rim_width` px wide and 120 px across, centred 30 px
+        // below the fiber's axis. The crossings pair the fiber through and leave the rim's
+        // larger arc, ends on the fiber.
+        let scene = |fiber_width: f64, rim_width: f64| {
             dark_lines_on_light_sized(300, 300, move |x, y| {
                 let (x, y) = (x as f64, y as f64);
                 let fiber = (y - 150.0).abs() < fiber_width / 2.0 && (30.0..270.0).contains(&x);
                 let r = (x - 150.0).hypot(y - 180.0);
-                fiber || (r - 60.0).abs() < 3.5
+                fiber || (r - 60.0).abs() < rim_width / 2.0
             })
         };
         let config = at_two_micrometres(Default::default());
-        let d = detect_graph(&scene(20.0), &config);
-        assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
-        let fiber = &d.fibers[0];
-        assert!(spans_columns(fiber, 30, 270), "{:?}", fiber.endpoints_px);
-        assert!(!fiber.flags.contains(&FiberFlag::Entangled));
-        // Over half as wide as the fiber the arc may be a fiber bent back onto it: a tangle.
-        let d = detect_graph(&scene(10.0), &config);
+        let one_untangled_fiber = |d: &Detection| {
+            assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
+            let fiber = &d.fibers[0];
+            assert!(spans_columns(fiber, 30, 270), "{:?}", fiber.endpoints_px);
+            assert!(!fiber.flags.contains(&FiberFlag::Entangled));
+        };
+        // A rim 7 px wide (14 µm, wider than any line the mask's line cutting takes) on a
+        // fiber of 20 px, and on one of 10 px: 0.7 of its width, as the rims of wet images.
+        one_untangled_fiber(&detect_graph(&scene(20.0, 7.0), &config));
+        one_untangled_fiber(&detect_graph(&scene(10.0, 7.0), &config));
+        // Wider than the fiber (16 px on 12), the arc may be a fiber bent back onto it: a tangle.
+        let d = detect_graph(&scene(12.0, 16.0), &config);
         assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
         assert!(all_entangled(&d));
     }
