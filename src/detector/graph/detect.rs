@@ -8,8 +8,10 @@ use super::faint_tip::{GreyLevels, BODY_SHARE, SMOOTHED_BODY_SHARE};
 use super::glints::join_across_glints;
 use super::holes::{fill_narrow_holes, widest_hole_px};
 use super::segment::segment_graph;
+use super::walls::{fill_between, twin_walls};
 use super::{analyse_component, crop_where};
 use crate::detector::components::Components;
+use crate::detector::config::micrometres_in_pixels;
 use crate::detector::thinning::thin;
 use crate::detector::{Detection, DetectorConfig, Fiber, FiberFlag, GrayImage, Mask, Polarity};
 
@@ -120,6 +122,7 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
     let params = config.graph.in_pixels(config.meters_per_pixel);
     let min_length_px = config.graph.shortest_fiber_px(config.meters_per_pixel);
     let min_width_px = config.graph.narrowest_fiber_px(config.meters_per_pixel);
+    let widest_fiber_px = micrometres_in_pixels(WIDEST_FIBER_UM, config.meters_per_pixel, 0.0);
     let mut fibers = Vec::new();
     for (k, info) in components.info.iter().enumerate() {
         if longest_possible_centreline(info) < min_length_px {
@@ -130,7 +133,7 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
         let component = crop_where(&segmentation.mask, &info.bbox, is_label);
         let component_skeleton = crop_where(&skeleton, &info.bbox, is_label);
         let origin = [info.bbox.x, info.bbox.y];
-        let found = analyse_component(
+        let mut found = analyse_component(
             &component,
             &component_skeleton,
             origin,
@@ -138,6 +141,35 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
             grey.as_ref(),
             &params,
         );
+        let strand_widths: Vec<f64> = found
+            .iter()
+            .map(|f| f.measurements.median_width_px())
+            .collect();
+        let walls = twin_walls(&found, &strand_widths, widest_fiber_px);
+        if !walls.is_empty() {
+            // The walls of a hollow fiber: filled across, the component is analysed again as
+            // one solid fiber there.
+            let mut solid = component.clone();
+            for &(i, j) in &walls {
+                fill_between(&mut solid, origin, &found[i], &found[j]);
+            }
+            let mut objects = segmentation.mask.clone();
+            for y in 0..solid.height {
+                for x in 0..solid.width {
+                    if solid.get(x, y) {
+                        objects.set(origin[0] + x, origin[1] + y, true);
+                    }
+                }
+            }
+            found = analyse_component(
+                &solid,
+                &thin(&solid),
+                origin,
+                &objects,
+                grey.as_ref(),
+                &params,
+            );
+        }
         let joining_line_width_px = config.graph.joining_line_width_px(config.meters_per_pixel);
         let max_turn_cos = config.graph.crossing_max_turn_deg.to_radians().cos();
         // Each strand with its median width, which the line rules below all judge.
@@ -327,6 +359,10 @@ fn is_fiber_sized(
     }
     long_and_no_line && m.contour_length_px >= params.min_aspect_ratio * m.mean_width_px
 }
+
+/// The widest fibers, µm: how far apart the two walls of a hollow fiber may run. Without a
+/// known scale no two strands are taken for walls.
+pub const WIDEST_FIBER_UM: f64 = 70.0;
 
 /// Share of the width of every fiber it crosses or touches under which a strand that runs from
 /// border to border is a line.
@@ -1165,6 +1201,48 @@ mod tests {
         let d = detect_graph(&scene(12.0, 16.0), &config);
         assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
         assert!(all_entangled(&d));
+    }
+
+    #[test]
+    fn the_two_walls_of_a_hollow_fiber_are_one_fiber() {
+        // At 2 µm/px: walls 8 px thick (16 µm, too thick for the lumen filling to take a lumen
+        // as light as the background between them) along rows 90..98 and 108..116, around a
+        // lumen 10 px wide, from x = 40 to 260, joined at the middle by a bridge 8 px wide
+        // across the lumen; the second wall starts `shift` px to the right.
+        let scene = |shift: usize| {
+            dark_lines_on_light(move |x, y| {
+                let first = (90..98).contains(&y) && (40..260).contains(&x);
+                let second = (108..116).contains(&y) && (40 + shift..260 + shift).contains(&x);
+                let bridge = (98..108).contains(&y) && (146..154).contains(&x);
+                first || second || bridge
+            })
+        };
+        let config = at_two_micrometres(Default::default());
+        let d = detect_graph(&scene(0), &config);
+        assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
+        let fiber = &d.fibers[0];
+        assert!(spans_columns_40_to_260(fiber), "{:?}", fiber.endpoints_px);
+        assert!(
+            fiber
+                .endpoints_px
+                .iter()
+                .all(|e| (e[1] - 102.5).abs() < 3.0),
+            "{:?}",
+            fiber.endpoints_px
+        );
+        assert!(!fiber.flags.contains(&FiberFlag::Entangled));
+        let width = fiber.measurements.as_ref().map(|m| m.mean_width_px);
+        assert!(width.is_some_and(|w| (w - 26.0).abs() < 4.0), "{width:?}");
+        // Two fibers that touch side by side but end 30 px apart are two fibers.
+        let d = detect_graph(&scene(30), &config);
+        assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
+        assert!(all_entangled(&d), "{:?}", d.fibers);
+        // Without a scale no width tells walls from fibers.
+        let unscaled = DetectorConfig {
+            meters_per_pixel: None,
+            ..config
+        };
+        assert_eq!(detect_graph(&scene(0), &unscaled).fibers.len(), 2);
     }
 
     #[test]

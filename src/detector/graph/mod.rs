@@ -23,6 +23,7 @@ pub mod segment;
 pub mod skeleton_graph;
 pub mod tight_mask;
 pub mod tip;
+pub mod walls;
 
 use crate::detector::pca::PrincipalAxes;
 use crate::detector::{
@@ -35,7 +36,7 @@ use skeleton_graph::SkeletonGraph;
 
 /// One fiber found by the graph method in a component (a component holding a resolved crossing
 /// gives several).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct GraphFiber {
     /// The two ends, `[x, y]` image pixels, extended to the mask edge.
     pub ends_px: [[f64; 2]; 2],
