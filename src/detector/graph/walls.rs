@@ -140,38 +140,37 @@ fn runs_within(a: &GraphFiber, b: &GraphFiber, reach: f64) -> bool {
 
 /// Sets in `mask`, whose pixel `(0, 0)` is image pixel `origin`, every pixel inside the
 /// polygon that runs from end to end along `a`'s centreline and back along `b`'s: the lumen
-/// between two walls and their inner halves. Pixels outside `mask` are left.
+/// between two walls and their inner halves. Pixels outside `mask` are left, and nothing is
+/// filled when either centreline is empty.
 pub fn fill_between(mask: &mut Mask, origin: [usize; 2], a: &GraphFiber, b: &GraphFiber) {
-    let last = a.centreline_px[a.centreline_px.len() - 1];
+    let (Some(&last), Some(&b_first), Some(&b_last)) = (
+        a.centreline_px.last(),
+        b.centreline_px.first(),
+        b.centreline_px.last(),
+    ) else {
+        return;
+    };
     let d =
         |p: [usize; 2], q: [usize; 2]| (p[0] as f64 - q[0] as f64).hypot(p[1] as f64 - q[1] as f64);
-    let b_first = b.centreline_px[0];
-    let b_last = b.centreline_px[b.centreline_px.len() - 1];
-    let polygon: Vec<[f64; 2]> = {
-        let to_local = |p: &[usize; 2]| {
-            [
-                p[0] as f64 - origin[0] as f64,
-                p[1] as f64 - origin[1] as f64,
-            ]
-        };
-        let local_end = |p: [f64; 2]| [p[0] - origin[0] as f64, p[1] - origin[1] as f64];
-        // From end to end of each: the centrelines stop short of the tips the ends were
-        // extended to.
-        let along = |f: &GraphFiber, forward: bool| -> Vec<[f64; 2]> {
-            let inner: Vec<[f64; 2]> = f.centreline_px.iter().map(to_local).collect();
-            let mut path = vec![local_end(f.ends_px[0])];
-            path.extend(inner);
-            path.push(local_end(f.ends_px[1]));
-            if !forward {
-                path.reverse();
-            }
-            path
-        };
-        // Back along b from the end beside a's last pixel.
-        let mut polygon = along(a, true);
-        polygon.extend(along(b, d(last, b_first) <= d(last, b_last)));
-        polygon
+    let local = |p: [f64; 2]| [p[0] - origin[0] as f64, p[1] - origin[1] as f64];
+    // From end to end of each: the centrelines stop short of the tips the ends were extended to.
+    let end_to_end = |f: &GraphFiber| -> Vec<[f64; 2]> {
+        let inner = f
+            .centreline_px
+            .iter()
+            .map(|p| local([p[0] as f64, p[1] as f64]));
+        std::iter::once(local(f.ends_px[0]))
+            .chain(inner)
+            .chain(std::iter::once(local(f.ends_px[1])))
+            .collect()
     };
+    let mut polygon = end_to_end(a);
+    let mut back = end_to_end(b);
+    // Back along b from the end beside a's last pixel.
+    if d(last, b_first) > d(last, b_last) {
+        back.reverse();
+    }
+    polygon.extend(back);
     fill_polygon(mask, &polygon);
     for p in a.centreline_px.iter().chain(&b.centreline_px) {
         let (x, y) = (p[0].wrapping_sub(origin[0]), p[1].wrapping_sub(origin[1]));
