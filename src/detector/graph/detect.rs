@@ -141,11 +141,14 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
             grey.as_ref(),
             &params,
         );
-        let strand_widths: Vec<f64> = found
-            .iter()
-            .map(|f| f.measurements.median_width_px())
-            .collect();
-        let walls = twin_walls(&found, &strand_widths, widest_fiber_px);
+        let median_widths = |found: &[super::GraphFiber]| -> Vec<f64> {
+            found
+                .iter()
+                .map(|f| f.measurements.median_width_px())
+                .collect()
+        };
+        let mut widths = median_widths(&found);
+        let walls = twin_walls(&found, &widths, widest_fiber_px);
         if !walls.is_empty() {
             // The walls of a hollow fiber: filled across, the component is analysed again as
             // one solid fiber there.
@@ -169,17 +172,13 @@ pub fn detect_graph(image: &GrayImage, config: &DetectorConfig) -> Detection {
                 grey.as_ref(),
                 &params,
             );
+            widths = median_widths(&found);
         }
         let joining_line_width_px = config.graph.joining_line_width_px(config.meters_per_pixel);
         let max_turn_cos = config.graph.crossing_max_turn_deg.to_radians().cos();
         // Each strand with its median width, which the line rules below all judge.
-        let (sized, dropped): (Vec<_>, Vec<_>) = found
-            .into_iter()
-            .map(|f| {
-                let width = f.measurements.median_width_px();
-                (f, width)
-            })
-            .partition(|(f, width)| {
+        let (sized, dropped): (Vec<_>, Vec<_>) =
+            found.into_iter().zip(widths).partition(|(f, width)| {
                 is_fiber_sized(f, *width, min_length_px, min_width_px, &params)
                     && !is_edge(
                         f,
@@ -859,6 +858,27 @@ mod tests {
                 .all(|f| f.flags.contains(&FiberFlag::Entangled))
     }
 
+    /// Asserts that `d` is two fibers, both flagged entangled.
+    #[track_caller]
+    fn assert_tangle_of_two(d: &Detection) {
+        assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
+        assert!(all_entangled(d));
+    }
+
+    /// Asserts that `d` is one fiber, not flagged entangled, laid over columns `first..last`
+    /// ([`spans_columns`]).
+    #[track_caller]
+    fn assert_one_untangled_fiber(d: &Detection, first: usize, last: usize) {
+        assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
+        let fiber = &d.fibers[0];
+        assert!(
+            spans_columns(fiber, first, last),
+            "{:?}",
+            fiber.endpoints_px
+        );
+        assert!(!fiber.flags.contains(&FiberFlag::Entangled));
+    }
+
     /// Whether `fiber` ends within 2 px of the left and right edges (x = first - 0.5 and
     /// last - 0.5) of a fiber laid over columns `first..last`.
     fn spans_columns(fiber: &Fiber, first: usize, last: usize) -> bool {
@@ -958,8 +978,7 @@ mod tests {
             fiber(x, y) || other
         });
         let d = detect_graph(&crossed, &config);
-        assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
-        assert!(all_entangled(&d));
+        assert_tangle_of_two(&d);
     }
 
     #[test]
@@ -1104,18 +1123,14 @@ mod tests {
         let config = at_two_micrometres(Default::default());
         // 10 µm on a fiber of 40 µm: a rim's remnant. One fiber, neither entangled nor crossing.
         let d = detect_graph(&scene(20, 5), &config);
-        assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
-        assert!(spans_columns_40_to_260(&d.fibers[0]));
-        assert!(!d.fibers[0].flags.contains(&FiberFlag::Entangled));
+        assert_one_untangled_fiber(&d, 40, 260);
         assert!(!d.fibers[0].flags.contains(&FiberFlag::Crossing));
         // As wide as the thinnest fibers' masks (14 µm) it may be one: a tangle of two.
         let d = detect_graph(&scene(20, 8), &config);
-        assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
-        assert!(all_entangled(&d));
+        assert_tangle_of_two(&d);
         // On a fiber of 28 µm, 10 µm is no line by its width alone.
         let d = detect_graph(&scene(14, 5), &config);
-        assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
-        assert!(all_entangled(&d));
+        assert_tangle_of_two(&d);
     }
 
     #[test]
@@ -1133,17 +1148,13 @@ mod tests {
         let config = at_two_micrometres(Default::default());
         // From the border: no end of its own in the frame. One fiber, no tangle.
         let d = detect_graph(&scene(7, 0), &config);
-        assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
-        assert!(spans_columns_40_to_260(&d.fibers[0]));
-        assert!(!d.fibers[0].flags.contains(&FiberFlag::Entangled));
+        assert_one_untangled_fiber(&d, 40, 260);
         // With a tip of its own in the frame it may be a thin fiber resting on the wide one.
         let d = detect_graph(&scene(7, 40), &config);
-        assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
-        assert!(all_entangled(&d));
+        assert_tangle_of_two(&d);
         // Over half as wide as the fiber it rests on, it may be a fiber cut by the border.
         let d = detect_graph(&scene(12, 0), &config);
-        assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
-        assert!(all_entangled(&d));
+        assert_tangle_of_two(&d);
     }
 
     #[test]
@@ -1162,14 +1173,7 @@ mod tests {
             })
         };
         let config = at_two_micrometres(Default::default());
-        let d = detect_graph(&scene(16.0), &config);
-        assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
-        assert!(
-            spans_columns(&d.fibers[0], 10, 290),
-            "{:?}",
-            d.fibers[0].endpoints_px
-        );
-        assert!(!d.fibers[0].flags.contains(&FiberFlag::Entangled));
+        assert_one_untangled_fiber(&detect_graph(&scene(16.0), &config), 10, 290);
     }
 
     #[test]
@@ -1187,20 +1191,13 @@ mod tests {
             })
         };
         let config = at_two_micrometres(Default::default());
-        let one_untangled_fiber = |d: &Detection| {
-            assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
-            let fiber = &d.fibers[0];
-            assert!(spans_columns(fiber, 30, 270), "{:?}", fiber.endpoints_px);
-            assert!(!fiber.flags.contains(&FiberFlag::Entangled));
-        };
         // A rim 7 px wide (14 µm, wider than any line the mask's line cutting takes) on a
         // fiber of 20 px, and on one of 10 px: 0.7 of its width, as the rims of wet images.
-        one_untangled_fiber(&detect_graph(&scene(20.0, 7.0), &config));
-        one_untangled_fiber(&detect_graph(&scene(10.0, 7.0), &config));
+        assert_one_untangled_fiber(&detect_graph(&scene(20.0, 7.0), &config), 30, 270);
+        assert_one_untangled_fiber(&detect_graph(&scene(10.0, 7.0), &config), 30, 270);
         // Wider than the fiber (16 px on 12), the arc may be a fiber bent back onto it: a tangle.
         let d = detect_graph(&scene(12.0, 16.0), &config);
-        assert_eq!(d.fibers.len(), 2, "{:?}", d.fibers);
-        assert!(all_entangled(&d));
+        assert_tangle_of_two(&d);
     }
 
     #[test]
@@ -1327,9 +1324,7 @@ mod tests {
             fiber || line || droplet
         });
         let d = detect_graph(&image, &at_two_micrometres(Default::default()));
-        assert_eq!(d.fibers.len(), 1, "{:?}", d.fibers);
-        assert!(spans_columns_40_to_260(&d.fibers[0]));
-        assert!(!d.fibers[0].flags.contains(&FiberFlag::Entangled));
+        assert_one_untangled_fiber(&d, 40, 260);
     }
 
     /// A fiber along `lower_rows` (columns 30..270, transmittance `lower`) and another along

@@ -85,18 +85,24 @@ fn are_walls(a: &GraphFiber, b: &GraphFiber, width_a: f64, width_b: f64, widest_
     else {
         return false;
     };
-    let Some(apart) = median_separation(a, b) else {
+    // Distances from a's sampled points to b's centreline, shortest first: their median is
+    // the walls' separation, their largest how far a strays from b.
+    let from_a = sampled_separations(a, b);
+    let Some((&farthest, &apart)) = from_a.last().zip(from_a.get(from_a.len() / 2)) else {
         return false;
     };
     // The fiber's outer width is the walls' separation and a wall's width.
     apart + 0.5 * (width_a + width_b) <= widest_px
         && gap <= MAX_END_GAP_SEPARATIONS * apart
-        && runs_within(a, b, widest_px)
-        && runs_within(b, a, widest_px)
+        && farthest <= widest_px
+        && sampled_separations(b, a)
+            .last()
+            .is_some_and(|&farthest| farthest <= widest_px)
 }
 
-/// The median distance from sampled points of `a`'s centreline to `b`'s.
-fn median_separation(a: &GraphFiber, b: &GraphFiber) -> Option<f64> {
+/// The distance to the nearest pixel of `b`'s centreline from every `len / SAMPLES`-th pixel
+/// of `a`'s (every pixel of a short one), shortest first.
+fn sampled_separations(a: &GraphFiber, b: &GraphFiber) -> Vec<f64> {
     let step = (a.centreline_px.len() / SAMPLES).max(1);
     let mut distances: Vec<f64> = a
         .centreline_px
@@ -109,11 +115,8 @@ fn median_separation(a: &GraphFiber, b: &GraphFiber) -> Option<f64> {
                 .fold(f64::INFINITY, f64::min)
         })
         .collect();
-    if distances.is_empty() {
-        return None;
-    }
     distances.sort_by(f64::total_cmp);
-    Some(distances[distances.len() / 2])
+    distances
 }
 
 /// The larger of the two distances between paired ends, pairing `a`'s ends with `b`'s the
@@ -126,16 +129,6 @@ fn ends_side_by_side(a: &GraphFiber, b: &GraphFiber) -> Option<f64> {
     let crossed = d(a0, b1).max(d(a1, b0));
     let gap = straight.min(crossed);
     gap.is_finite().then_some(gap)
-}
-
-/// Whether every sampled point of `a`'s centreline lies within `reach` px of `b`'s.
-fn runs_within(a: &GraphFiber, b: &GraphFiber, reach: f64) -> bool {
-    let step = (a.centreline_px.len() / SAMPLES).max(1);
-    a.centreline_px.iter().step_by(step).all(|p| {
-        b.centreline_px
-            .iter()
-            .any(|q| (p[0] as f64 - q[0] as f64).hypot(p[1] as f64 - q[1] as f64) <= reach)
-    })
 }
 
 /// Sets in `mask`, whose pixel `(0, 0)` is image pixel `origin`, every pixel inside the
